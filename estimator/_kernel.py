@@ -65,6 +65,7 @@ from ._layout import (
     P_MAX_GAP,
     P_POS_STD,
     P_POS_TAU,
+    P_PREDICT_AHEAD,
     P_REST_ACC_TH,
     P_REST_BIAS_FLOOR,
     P_REST_GYR_TH,
@@ -702,6 +703,21 @@ def _store_std(s):
         s[S_STD + i] = math.sqrt(max(acc, 0.0))
 
 
+@njit(cache=True, inline="always")
+def _write_q(out_q, i, q0, q1, q2, q3, s, gx, gy, gz, lead):
+    """out_q[i] = q, predicted `lead` s past the timestamp with the bias-corrected rate (a
+    sensor delay's compensation; the state itself is not moved)."""
+    if lead != 0.0:
+        e0, e1, e2, e3, _ = qexp(
+            (gx - s[S_B]) * lead, (gy - s[S_B + 1]) * lead, (gz - s[S_B + 2]) * lead
+        )
+        q0, q1, q2, q3 = qmul(q0, q1, q2, q3, e0, e1, e2, e3)
+    out_q[i, 0] = q0
+    out_q[i, 1] = q1
+    out_q[i, 2] = q2
+    out_q[i, 3] = q3
+
+
 @njit(cache=True)
 def run(
     p,
@@ -739,6 +755,7 @@ def run(
     th_g2 = p[P_REST_GYR_TH] ** 2
     th_a2 = p[P_REST_ACC_TH] ** 2
     bmax = p[P_BIAS_MAX]
+    lead = p[P_PREDICT_AHEAD]
     q0 = s[S_Q]
     q1 = s[S_Q + 1]
     q2 = s[S_Q + 2]
@@ -822,10 +839,9 @@ def run(
                 s[S_AW + 1] = r[3] * fx + r[4] * fy + r[5] * fz
                 s[S_AW + 2] = r[6] * fx + r[7] * fy + r[8] * fz
                 for k in range(3):
-                    out_q[i, k + 1] = s[S_Q + k + 1]
                     out_b[i, k] = s[S_B + k]
                     out_std[i, k] = s[S_STD + k]
-                out_q[i, 0] = q0
+                _write_q(out_q, i, q0, q1, q2, q3, s, gx, gy, gz, lead if g_ok else 0.0)
                 if want_rec and rec_n[0] < rec.shape[0]:
                     # record 0: the initial prior (no transition before it)
                     nxu = _nx_used(p)
@@ -1003,10 +1019,7 @@ def run(
             flags |= int(s[S_FLAGS])
         else:
             flags |= int(s[S_FLAGS]) & (FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED)
-        out_q[i, 0] = q0
-        out_q[i, 1] = q1
-        out_q[i, 2] = q2
-        out_q[i, 3] = q3
+        _write_q(out_q, i, q0, q1, q2, q3, s, gx, gy, gz, lead if g_ok else 0.0)
         out_b[i, 0] = s[S_B]
         out_b[i, 1] = s[S_B + 1]
         out_b[i, 2] = s[S_B + 2]

@@ -59,7 +59,8 @@ P_POS_STD = 37  # m
 P_POS_TAU = 38  # s
 P_GYR_SCALE_RATE = 39  # √s: 2 σ_s² τ_s as a rate-proportional attitude noise density, squared
 P_MAG_GATE_TURN = 40  # relative heading error per angle turned that the magnetometer gate tolerates
-NPARAM = 41
+P_PREDICT_AHEAD = 41  # s the output orientation is predicted past each sample's timestamp
+NPARAM = 42
 
 # ---- state vector
 S_Q = 0  # 4: quaternion [w, x, y, z]

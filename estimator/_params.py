@@ -61,6 +61,13 @@ class FilterParams:
         mag_gate_turn_fraction: heading error per angle turned that the gate allows the gyro
             (scale and misalignment errors add up coherently in turns, not as a random walk).
     Timing and robustness
+        predict_ahead_s: the output orientation is predicted this far past each sample's timestamp
+            with the current bias-corrected rate (the state itself is not moved). It compensates
+            a sensor whose samples lag their timestamps (the output filter's group delay,
+            transport delay): set it to that delay minus half the sample interval, because the
+            integration already takes a gyro sample as the mean rate over the interval ending at
+            its timestamp. `replay.metrics.gyro_delay` measures the delay against a reference.
+            Negative values predict backwards. 0 (default) trusts the timestamps.
         update_period_s: covariance and correction rate.
         max_gap_s: longer sample spacings are gaps (no integration, covariance widened).
         gap_rate_std_rad_s: assumed unknown rotation rate during a gap.
@@ -111,6 +118,7 @@ class FilterParams:
     init_tilt_std_rad: float = 5.0 * _DEG
     init_heading_std_rad: float = 10.0 * _DEG
     heading_var_max_rad2: float = 1.0
+    predict_ahead_s: float = 0.0
 
     def __post_init__(self) -> None:
         positive = {
@@ -138,10 +146,15 @@ class FilterParams:
             object.__setattr__(self, f.name, v)
             if math.isinf(v) and f.name not in ("gyro_range_rad_s", "acc_range_m_s2"):
                 raise ValueError(f"{f.name} must be finite, got {v!r}")
-            if v < 0:
+            if v < 0 and f.name != "predict_ahead_s":
                 raise ValueError(f"{f.name} must be >= 0, got {v!r}")
             if f.name in positive and not v > 0:
                 raise ValueError(f"{f.name} must be > 0, got {v!r}")
+        if abs(self.predict_ahead_s) > self.max_gap_s:
+            raise ValueError(
+                f"predict_ahead_s must be within ±max_gap_s ({self.max_gap_s} s), "
+                f"got {self.predict_ahead_s!r}"
+            )
         if self.mag_reject_factor < 1.0:
             raise ValueError(f"mag_reject_factor must be >= 1, got {self.mag_reject_factor!r}")
 
@@ -192,6 +205,7 @@ class FilterParams:
         p[L.P_INIT_TILT_STD] = self.init_tilt_std_rad
         p[L.P_INIT_HEADING_STD] = self.init_heading_std_rad
         p[L.P_HEADING_VAR_MAX] = self.heading_var_max_rad2
+        p[L.P_PREDICT_AHEAD] = self.predict_ahead_s
         return p
 
 

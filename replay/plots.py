@@ -74,3 +74,36 @@ def replay_plot(replay, path: str, title: str = "") -> None:
     fig.suptitle(title or "replay")
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def delay_plot(fit, t, gyr, path: str, title: str = "") -> None:
+    """The gyro delay fit: misfit against time shift, and two seconds of the reference's rate
+    against the gyro as recorded and shifted by the fitted delay. fit: `replay.delay.DelayFit`."""
+    plt = _pyplot()
+    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 7))
+    a.plot(1e3 * fit.shifts_s, np.sqrt(fit.misfit), ".-")
+    a.axvline(1e3 * fit.delay_s, color="C3", label=f"delay {1e3 * fit.delay_s:.2f} ms")
+    a.set_xlabel("gyro read later by (ms)")
+    a.set_ylabel("rate misfit RMS (rad/s)")
+    a.legend()
+    a.grid(alpha=0.3)
+    # the steepest moment shows a few milliseconds best: ±0.1 s around it
+    slope = np.abs(np.diff(fit.ref_rate, axis=0)) / np.diff(fit.t_rate)[:, None]
+    slope[np.diff(fit.t_rate) > 2.0 * np.median(np.diff(fit.t_rate))] = 0.0
+    mid, axis = np.unravel_index(int(np.argmax(slope)), slope.shape)
+    t0 = fit.t_rate[mid]
+    win = np.abs(fit.t_rate - t0) < 0.1
+    near = np.abs(t - t0) < 0.1
+    b.plot(fit.t_rate[win] - t0, fit.ref_rate[win, axis], "k.-", lw=2, label="reference")
+    b.plot(t[near] - t0, gyr[near, axis], "C0.-", label="gyro as stamped")
+    b.plot(
+        t[near] - t0 - fit.delay_s, gyr[near, axis], "C3.--", label="gyro moved back by the delay"
+    )
+    b.set_xlabel(f"time from t = {t0:.1f} s (s)")
+    b.set_ylabel(f"rate about body {'xyz'[axis]} (rad/s)")
+    b.legend()
+    b.grid(alpha=0.3)
+    fig.suptitle(title or "gyro delay behind the reference")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -116,7 +116,9 @@ class SensorModel:
       T - start. With the default rise of 0 K there is no temperature drift.
     - Timing: each sample time is k / rate_hz plus a Gaussian jitter truncated at ±0.45 / rate_hz
       (the recorded t is when the sample was truly taken, so truth and t agree); each sample
-      after the first is dropped with `drop_probability`.
+      after the first is dropped with `drop_probability`. With `output_delay_s` each sample shows
+      the signals at t - output_delay_s (an output filter's group delay): the truth's quat stays at
+      t, the true signals in meta["truth"] are those the sensor saw (at t - output_delay_s).
     """
 
     gyro_noise_density_rad_s_sqrt_hz: float = 0.010 * _DEG  # 0.01 °/s/√Hz
@@ -155,6 +157,7 @@ class SensorModel:
 
     timestamp_jitter_std_s: float = 0.0
     drop_probability: float = 0.0
+    output_delay_s: float = 0.0
 
     @classmethod
     def typical(cls) -> SensorModel:
@@ -658,15 +661,20 @@ def simulate(
     keep[0] = True
 
     quat, omega, alpha = trajectory.orientation(t)
-    lin_acc = np.asarray(trajectory.linear_acceleration(t, quat), dtype=float)
-    back = rot.conjugate(quat)
+    # a delayed sensor sees the motion as it was output_delay_s earlier; quat stays the truth at t
+    t_seen = t - sensor.output_delay_s
+    seen, omega, alpha = (
+        trajectory.orientation(t_seen) if sensor.output_delay_s else (quat, omega, alpha)
+    )
+    lin_acc = np.asarray(trajectory.linear_acceleration(t_seen, seen), dtype=float)
+    back = rot.conjugate(seen)
     specific_force = rot.rotate(back, lin_acc - GRAVITY_WORLD_M_S2)
 
     m_world = np.broadcast_to(m_world0, (n, 3)).copy()
     m_body_extra = np.zeros((n, 3))
     disturbed = np.zeros(n, dtype=bool)
     for d in disturbances:
-        wgt = d.weight(t)
+        wgt = d.weight(t_seen)
         disturbed |= wgt > 0
         target = m_world if d.frame == "world" else m_body_extra
         target += wgt[:, None] * np.asarray(d.field_ut, dtype=float)

@@ -28,7 +28,7 @@ __all__ = ["add_parsers", "run_calibrate", "run_noise"]
 
 
 def add_parsers(subparsers) -> None:
-    """Register `calibrate` and `noise` on an argparse subparsers object."""
+    """Register `calibrate`, `noise` and `delay` on an argparse subparsers object."""
     p = subparsers.add_parser(
         "calibrate",
         help="fit the sensor's errors from a calibration recording",
@@ -73,6 +73,21 @@ def add_parsers(subparsers) -> None:
     n.add_argument("--plot", metavar="PNG", help="write the Allan deviation plot here")
     n.add_argument("--rostopic", default="/imu0", help="rostopic written to the Kalibr file")
     n.set_defaults(run=run_noise)
+
+    d = subparsers.add_parser(
+        "delay",
+        help="the gyro's delay behind a log's reference orientation",
+        description="Measure how far the gyro's samples lag the log's reference orientation "
+        "(motion capture, a synthetic recording) and the filter's predict_ahead_s that "
+        "compensates it. The log must carry a reference (BROAD, or CSV with q_* columns).",
+    )
+    d.add_argument("log", help="a recording with a reference orientation, in motion")
+    d.add_argument("-o", "--output", help="write the filter parameter here (.toml, [filter])")
+    d.add_argument("--plot", metavar="PNG", help="write the fit's plot here")
+    d.add_argument(
+        "--max-delay-ms", type=float, default=50.0, help="search ±this many ms (default 50)"
+    )
+    d.set_defaults(run=run_delay)
 
 
 # --------------------------------------------------------------------------------------------
@@ -385,6 +400,54 @@ def run_noise(args) -> int:
         console.print(f"wrote {args.kalibr}")
     if args.plot:
         console.print(f"plot: {plot_allan(report, args.plot)}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# orient delay
+# --------------------------------------------------------------------------------------------
+
+
+def run_delay(args) -> int:
+    from replay.delay import fit_gyro_delay, suggested_predict_ahead_s
+
+    console = _console()
+    with _progress(console) as bar:
+        task = bar.add_task(f"reading {args.log}", total=1.0)
+        rec = _read(args.log)
+        if rec.quat is None:
+            raise ValueError(
+                f"{args.log}: no reference orientation in the log (q_* columns, BROAD's opt_quat); "
+                "the delay is measured against one"
+            )
+        bar.update(task, description="fitting the gyro delay", completed=0.3)
+        fit = fit_gyro_delay(rec.t, rec.gyr, rec.quat, rec.movement, args.max_delay_ms / 1e3)
+        bar.update(task, completed=1.0)
+    ahead = suggested_predict_ahead_s(fit.delay_s, rec.t)
+    dt = float(np.median(np.diff(rec.t)))
+    table = Table(title=f"gyro delay: {args.log}", show_header=False)
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    table.add_row(
+        "gyro lags the reference by", f"{1e3 * fit.delay_s:.3f} ms ({fit.delay_s / dt:.2f} samples)"
+    )
+    table.add_row("reference rate pairs used", f"{len(fit.t_rate):,}")
+    table.add_row("filter predict_ahead_s", f"{ahead:.6f} (delay − half of {1e3 * dt:.3f} ms)")
+    console.print(table)
+    if args.output:
+        _write_text(
+            args.output,
+            f"# gyro delay {fit.delay_s:.6f} s behind the reference of {os.path.basename(args.log)}\n"
+            f"[filter]\npredict_ahead_s = {ahead:.6f}\n",
+        )
+        console.print(f"wrote {args.output}")
+    if args.plot:
+        from replay.plots import delay_plot
+
+        delay_plot(
+            fit, rec.t, rec.gyr, args.plot, title=f"gyro delay: {os.path.basename(args.log)}"
+        )
+        console.print(f"plot: {args.plot}")
     return 0
 
 

@@ -9,6 +9,7 @@
     orient status                     the daemon's rate, dropped samples, bias, errors, uptime
     orient calibrate LOG -o calib.toml    fit the sensor's errors (JAX, optimistix, emcee)
     orient noise LOG                  Allan deviation: noise density, bias random walk
+    orient delay LOG                  the gyro's delay behind a reference, and its compensation
 
 Library errors about the user's input (ValueError, OSError) become one line on stderr and exit
 code 2, never a traceback.
@@ -360,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_status(sub)
     from service.calibrate_cli import add_parsers as _add_calibration
 
-    _add_calibration(sub)  # calibrate, noise
+    _add_calibration(sub)  # calibrate, noise, delay
     return parser
 
 

@@ -247,8 +247,10 @@ def _signals_for_chunks():
 def test_chunks_equal_one_call(with_mag):
     sig = _signals_for_chunks()
     mag = sig["mag"] if with_mag else None
-    whole = OrientationFilter().update(sig["t"], sig["gyr"], sig["acc"], mag)
-    f = OrientationFilter()
+    # with a prediction horizon, so the output's extrapolation is chunk-invariant too
+    params = {"predict_ahead_s": 0.003} if with_mag else {}
+    whole = OrientationFilter(**params).update(sig["t"], sig["gyr"], sig["acc"], mag)
+    f = OrientationFilter(**params)
     rng = np.random.default_rng(12)
     cuts = np.sort(rng.choice(np.arange(1, sig["t"].size), 40, replace=False))
     parts = []
@@ -322,6 +324,8 @@ def test_bad_inputs_raise_value_errors_naming_the_argument():
         OrientationFilter(gyro_noise_rad_s_sqrt_hz=-1e-3)
     with pytest.raises(ValueError, match="update_period_s"):
         OrientationFilter(update_period_s=0.0)
+    with pytest.raises(ValueError, match="predict_ahead_s"):
+        OrientationFilter(predict_ahead_s=1.0)  # beyond max_gap_s
     with pytest.raises(TypeError, match="unknown filter parameter"):
         OrientationFilter(gyro_noise=1.0)
     with pytest.raises(ValueError, match="state"):
@@ -534,3 +538,51 @@ def test_numpy_scalar_parameters_and_bad_states():
         OrientationFilter().load_state({"version": 3, "vector": []})
     with pytest.raises(ValueError, match="complex"):
         OrientationFilter().update(np.arange(3.0), np.zeros((3, 3), complex), np.zeros((3, 3)))
+
+
+def test_predict_ahead_is_the_orientation_that_far_past_the_timestamp():
+    """A constant rate about a fixed axis: the output at predict_ahead_s = d is the truth at t + d
+    (scipy's rotation as the oracle), before and after the filter's own corrections."""
+    rate = 200.0
+    t = np.arange(2000) / rate
+    w = np.array([0.0, 0.0, 1.5])  # rad/s about vertical: gravity does not move in the body
+    gyr = np.tile(w, (t.size, 1))
+    acc = np.tile([0.0, 0.0, G], (t.size, 1))
+    base = OrientationFilter(gyro_bias_init_std_rad_s=1e-9).update(t, gyr, acc)
+    d = 0.004
+    led = OrientationFilter(gyro_bias_init_std_rad_s=1e-9, predict_ahead_s=d).update(t, gyr, acc)
+    want = (Rotation.from_quat(base.quat[:, [1, 2, 3, 0]]) * Rotation.from_rotvec(w * d)).as_quat()
+    got = Rotation.from_quat(led.quat[:, [1, 2, 3, 0]])
+    err = (got.inv() * Rotation.from_quat(want)).magnitude()
+    assert err.max() < 1e-9
+    # and it is a real lead: 1.5 rad/s × 4 ms = 0.34° of heading ahead of the unpredicted output
+    lead = (Rotation.from_quat(base.quat[:, [1, 2, 3, 0]]).inv() * got).as_rotvec()
+    np.testing.assert_allclose(lead[10:, 2], 1.5 * d, rtol=1e-6)
+
+
+@pytest.mark.parametrize("offline", [False, True])
+def test_predict_ahead_compensates_a_delayed_sensor(offline):
+    """A low-noise sensor whose samples lag by 6 ms (fast rotation, 200 Hz): the delay minus half a
+    sample interval as predict_ahead_s brings the error down to that of an undelayed sensor with
+    the point-sample correction (-dt/2), far below the uncompensated error."""
+    rate = 200.0
+    run = smooth if offline else (lambda t, g, a, **p: OrientationFilter(**p).update(t, g, a))
+    quiet = {
+        **SensorModel.ideal().as_dict(),
+        "gyro_noise_density_rad_s_sqrt_hz": 1e-4,
+        "acc_noise_density_m_s2_sqrt_hz": 1e-3,
+    }
+
+    def incl(delay, ahead):
+        sensor = SensorModel(**{**quiet, "output_delay_s": delay})
+        rec = generate("fast-rotation", seed=3, duration_s=40.0, rate_hz=rate, sensor=sensor)
+        q = run(rec.t, rec.gyr, rec.acc, predict_ahead_s=ahead).quat
+        e = np.rad2deg(error_angles(q, rec.quat)["inclination"])[rec.movement]
+        return float(np.sqrt(np.mean(e**2)))
+
+    half = 0.5 / rate
+    raw = incl(0.006, 0.0)
+    fixed = incl(0.006, 0.006 - half)
+    ideal = incl(0.0, -half)
+    assert fixed < 0.4 * raw
+    assert fixed < 1.25 * ideal

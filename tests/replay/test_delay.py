@@ -1,0 +1,43 @@
+"""replay.delay: a gyro's lag behind a reference, measured on synthetic sensors of known delay."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from replay.delay import gyro_delay, suggested_predict_ahead_s
+from replay.synthetic import SensorModel, generate
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.0041, 0.012])
+@pytest.mark.parametrize("sensor", ["ideal", "typical"])
+def test_recovers_the_sensor_output_delay(delay_s, sensor):
+    base = SensorModel.ideal() if sensor == "ideal" else SensorModel()
+    model = SensorModel(**{**base.as_dict(), "output_delay_s": delay_s})
+    rec = generate("fast-rotation", seed=1, duration_s=30.0, rate_hz=285.7, sensor=model)
+    got = gyro_delay(rec.t, rec.gyr, rec.quat, rec.movement)
+    # within a twentieth of a sample interval (0.18 ms at 285.7 Hz)
+    assert abs(got - delay_s) < 0.05 / 285.7
+
+
+def test_jittered_timestamps_and_missing_reference():
+    model = SensorModel(output_delay_s=0.005, timestamp_jitter_std_s=2e-4)
+    rec = generate("slow-rotation", seed=2, duration_s=40.0, rate_hz=200.0, sensor=model)
+    q = rec.quat.copy()
+    q[1000:1400] = np.nan  # hidden markers
+    assert abs(gyro_delay(rec.t, rec.gyr, q) - 0.005) < 0.1 / 200.0
+
+
+def test_suggested_predict_ahead_subtracts_half_a_sample():
+    t = np.arange(100) / 250.0
+    assert suggested_predict_ahead_s(0.004, t) == pytest.approx(0.004 - 0.002)
+
+
+def test_needs_motion_and_matching_shapes():
+    rec = generate("static", seed=0, duration_s=10.0, rate_hz=100.0)
+    with pytest.raises(ValueError, match="in motion"):
+        gyro_delay(rec.t, rec.gyr, rec.quat)
+    with pytest.raises(ValueError, match=r"q_ref \(N, 4\)"):
+        gyro_delay(rec.t, rec.gyr, rec.quat[:, :3])
+    with pytest.raises(ValueError, match="movement must have shape"):
+        gyro_delay(rec.t, rec.gyr, rec.quat, np.ones(5, dtype=bool))
