@@ -19,17 +19,23 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from estimator import OrientationFilter, smooth
+from estimator import OrientationFilter, rotation, smooth
 from replay.broad import load_broad
+from replay.delay import gyro_delay, suggested_predict_ahead_s
 from replay.metrics import rmse_deg
 
+# predict_ahead_s for the "+delay" rows: set in main() from the gyro's measured delay behind the
+# optical reference (replay.delay, independent of any filter), one value for every trial
+LEAD_S = 0.0
 
-def _ours(rec, mag):
-    return OrientationFilter().update(rec.t, rec.gyr, rec.acc, rec.mag if mag else None).quat
+
+def _ours(rec, mag, lead=0.0):
+    m = rec.mag if mag else None
+    return OrientationFilter(predict_ahead_s=lead).update(rec.t, rec.gyr, rec.acc, m).quat
 
 
-def _ours_offline(rec, mag):
-    return smooth(rec.t, rec.gyr, rec.acc, rec.mag if mag else None).quat
+def _ours_offline(rec, mag, lead=0.0):
+    return smooth(rec.t, rec.gyr, rec.acc, rec.mag if mag else None, predict_ahead_s=lead).quat
 
 
 def _vqf(rec, mag):
@@ -46,6 +52,17 @@ def _vqf_offline(rec, mag):
 
     out = offlineVQF(rec.gyr, rec.acc, rec.mag if mag else None, 1.0 / rec.rate_hz)
     return out["quat9D"] if mag else out["quat6D"]
+
+
+def _predicted(fn):
+    """The anchor's output predicted LEAD_S ahead with the raw gyro rate, as our filter does
+    internally, so the "+delay" rows compare the filters on equal terms."""
+
+    def run(rec, mag):
+        q = fn(rec, mag)
+        return rotation.multiply(q, rotation.from_rotvec(rec.gyr * LEAD_S))
+
+    return run
 
 
 def _imufusion(rec, mag):
@@ -90,6 +107,10 @@ FILTERS = {
     "VQF": _vqf,
     "offline VQF": _vqf_offline,
     "imufusion": _imufusion,
+    "ours +delay": lambda rec, mag: _ours(rec, mag, LEAD_S),
+    "ours offl +delay": lambda rec, mag: _ours_offline(rec, mag, LEAD_S),
+    "VQF +delay": _predicted(_vqf),
+    "offl VQF +delay": _predicted(_vqf_offline),
 }
 
 
@@ -103,6 +124,9 @@ def main(argv: list[str]) -> int:
         json.loads((data / "trials.json").read_text()) if (data / "trials.json").exists() else None
     )
     recs = [load_broad(f) for f in files]
+    global LEAD_S
+    delays = np.array([gyro_delay(r.t, r.gyr, r.quat, r.movement) for r in recs])
+    LEAD_S = suggested_predict_ahead_s(float(np.median(delays)), recs[0].t)
     # warm up the compiled kernels (cached on disk after the first run) so timing is steady-state
     _ours(recs[0], True)
     _ours_offline(recs[0], True)
@@ -138,9 +162,15 @@ def main(argv: list[str]) -> int:
     key = {"6D": "inclination", "9D": "total"}
 
     print(f"BROAD: {len(recs)} trials, {n_samples} samples, from {data}")
+    print(
+        f"Gyro delay behind the optical reference (replay.delay, per trial): median "
+        f"{1e3 * np.median(delays):.3f} ms, range {1e3 * delays.min():.3f}-{1e3 * delays.max():.3f}"
+        f" ms; '+delay' rows: predict_ahead_s = {1e3 * LEAD_S:.3f} ms (the median minus half"
+        f" of {1e3 / recs[0].rate_hz:.2f} ms), the anchors' outputs predicted by the same"
+    )
     print("\nScore (mean of per-trial RMSE, degrees) and throughput")
     print(
-        f"{'filter':14s} {'6D incl':>8s} {'9D total':>9s} {'9D head':>8s} {'9D incl':>8s}"
+        f"{'filter':17s} {'6D incl':>8s} {'9D total':>9s} {'9D head':>8s} {'9D incl':>8s}"
         f" {'6D Msps':>8s} {'9D Msps':>8s}"
     )
     for name in FILTERS:
@@ -149,7 +179,7 @@ def main(argv: list[str]) -> int:
         sp6 = n_samples / sum(timing[(name, "6D")]) / 1e6
         sp9 = n_samples / sum(timing[(name, "9D")]) / 1e6
         print(
-            f"{name:14s} {np.mean([r['inclination'] for r in r6]):8.3f}"
+            f"{name:17s} {np.mean([r['inclination'] for r in r6]):8.3f}"
             f" {np.mean([r['total'] for r in r9]):9.3f} {np.mean([r['heading'] for r in r9]):8.3f}"
             f" {np.mean([r['inclination'] for r in r9]):8.3f} {sp6:8.2f} {sp9:8.2f}"
         )
@@ -167,37 +197,46 @@ def main(argv: list[str]) -> int:
             f"  ours offline / offline VQF = {speed('ours offline', dim) / speed('offline VQF', dim):.2f}x"
         )
 
-    print("\nTarget check (issue 3; one parameter set, same run)")
-    figures = [
-        ("causal 6D inclination", score("ours", "6D"), "<=", 0.65, "°"),
-        ("causal 9D total", score("ours", "9D"), "<=", 2.3, "°"),
-        ("offline 6D inclination", score("ours offline", "6D"), "<=", 0.45, "°"),
-        ("offline 9D total", score("ours offline", "9D"), "<=", 1.8, "°"),
-        ("causal 6D throughput / VQF", speed("ours", "6D") / speed("VQF", "6D"), ">=", 1.5, "x"),
-        (
-            "offline 6D throughput / offline VQF",
-            speed("ours offline", "6D") / speed("offline VQF", "6D"),
-            ">=",
-            1.0,
-            "x",
-        ),
-        (
-            "offline 9D throughput / offline VQF",
-            speed("ours offline", "9D") / speed("offline VQF", "9D"),
-            ">=",
-            1.0,
-            "x",
-        ),
-    ]
-    n_met = 0
-    for label, value, op, target, unit in figures:
-        ok = value <= target if op == "<=" else value >= target
-        n_met += ok
-        print(
-            f"  {label:38s} {value:7.3f}{unit}  target {op} {target:g}{unit}"
-            f"  {'met' if ok else 'MISSED'}"
-        )
-    print(f"  {n_met} of {len(figures)} met")
+    def check(title, ours, offline):
+        print(f"\nTarget check (issue 3), {title}")
+        figures = [
+            ("causal 6D inclination", score(ours, "6D"), "<=", 0.65, "°"),
+            ("causal 9D total", score(ours, "9D"), "<=", 2.3, "°"),
+            ("offline 6D inclination", score(offline, "6D"), "<=", 0.45, "°"),
+            ("offline 9D total", score(offline, "9D"), "<=", 1.8, "°"),
+            ("causal 6D throughput / VQF", speed(ours, "6D") / speed("VQF", "6D"), ">=", 1.5, "x"),
+            (
+                "offline 6D throughput / offline VQF",
+                speed(offline, "6D") / speed("offline VQF", "6D"),
+                ">=",
+                1.0,
+                "x",
+            ),
+            (
+                "offline 9D throughput / offline VQF",
+                speed(offline, "9D") / speed("offline VQF", "9D"),
+                ">=",
+                1.0,
+                "x",
+            ),
+        ]
+        n_met = 0
+        for label, value, op, target, unit in figures:
+            ok = value <= target if op == "<=" else value >= target
+            n_met += ok
+            print(
+                f"  {label:38s} {value:7.3f}{unit}  target {op} {target:g}{unit}"
+                f"  {'met' if ok else 'MISSED'}"
+            )
+        print(f"  {n_met} of {len(figures)} met")
+
+    check("at the defaults (one parameter set, same run)", "ours", "ours offline")
+    check(
+        f"with the sensor's measured delay (the defaults and predict_ahead_s = "
+        f"{1e3 * LEAD_S:.3f} ms, one parameter set)",
+        "ours +delay",
+        "ours offl +delay",
+    )
 
     print("\nPer trial (6D inclination / 9D total, degrees)")
     print(f"{'trial':40s} " + " ".join(f"{n[:12]:>13s}" for n in FILTERS))

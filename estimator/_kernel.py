@@ -38,6 +38,8 @@ from ._layout import (
     P_ACC_GATE,
     P_ACC_NOISE,
     P_ACC_RANGE,
+    P_ADAPT_MAX,
+    P_ADAPT_TAU,
     P_BIAS_INIT,
     P_BIAS_MAX,
     P_BIAS_RW,
@@ -92,6 +94,8 @@ from ._layout import (
     S_GT,
     S_HINIT,
     S_INIT,
+    S_KP,
+    S_KV,
     S_LP_INIT,
     S_MCAND_D,
     S_MCAND_N,
@@ -347,17 +351,20 @@ def _horizontal_rows(s, h, off, ax, ay, az, cv, iv, ca, ci, kba):
 
 
 @njit(cache=True)
-def _prior_pair(s, p, x, h, y0, y1, r, nx):
+def _prior_pair(s, p, x, h, y0, y1, r, nx, ks):
     """The two horizontal components of a trajectory-prior pseudo-measurement 0 = h·x_true − w,
     var(w) = r each: rows in h[:NX] and h[2*NX:3*NX] (h[NX:2*NX] is scratch).
 
+    The variance is scaled by a factor in s[ks] estimated from the innovations (covariance
+    matching: the low-passed excess of e² over h P hᵀ, relative to r, floored at 1): a sensor that
+    moves harder than the prior says widens its prior instead of reading the motion as tilt.
     Gated jointly (Mahalanobis², 2 dof); beyond the gate the noise is inflated (Huber-like) rather
     than the update dropped, so a long acceleration cannot run the kinematic states away.
     Returns True if down-weighted.
     """
-    s00 = r
+    s00 = 0.0
     s01 = 0.0
-    s11 = r
+    s11 = 0.0
     for i in range(nx):
         hi0 = h[i]
         hi1 = h[2 * NX + i]
@@ -375,9 +382,6 @@ def _prior_pair(s, p, x, h, y0, y1, r, nx):
         s00 += hi0 * a0
         s01 += hi0 * a1
         s11 += hi1 * a1
-    det = s00 * s11 - s01 * s01
-    if not det > 0.0:
-        return False
     hx0 = 0.0
     hx1 = 0.0
     for j in range(nx):
@@ -385,6 +389,17 @@ def _prior_pair(s, p, x, h, y0, y1, r, nx):
         hx1 += h[2 * NX + j] * x[j]
     e0 = y0 - hx0
     e1 = y1 - hx1
+    tau = p[P_ADAPT_TAU]
+    if tau > 0.0 and r > 0.0:
+        beta = 1.0 - math.exp(-s[S_BT] / tau)
+        excess = (0.5 * (e0 * e0 + e1 * e1 - s00 - s11)) / r
+        s[ks] += beta * (excess - s[ks])
+        r *= min(max(s[ks], 1.0), p[P_ADAPT_MAX])
+    s00 += r
+    s11 += r
+    det = s00 * s11 - s01 * s01
+    if not det > 0.0:
+        return False
     d2 = (s11 * e0 * e0 - 2.0 * s01 * e0 * e1 + s00 * e1 * e1) / det
     gate = p[P_ACC_GATE]
     down = d2 > gate
@@ -606,7 +621,7 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
             h[2 * NX + j] = h[3 * NX + j]
         y0 = -((1.0 - e) * s[S_V] + ax)
         y1 = -((1.0 - e) * s[S_V + 1] + ay)
-        if _prior_pair(s, p, x, h, y0, y1, r, nx):
+        if _prior_pair(s, p, x, h, y0, y1, r, nx, S_KV):
             flags |= FLAG_ACC_REJECTED
         # --- position prior: 0 = (1 − e_p) p + v T + Δp_true − w_p,
         # Δp_true = A2 − [A2]x φ − (∬R dt²) δba, with ∬R dt² ≈ (∫R dt) T/2
@@ -618,7 +633,7 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
             h[2 * NX + j] = h[3 * NX + j]
         y0 = -((1.0 - ep) * s[S_PP] + s[S_V] * T + T2)
         y1 = -((1.0 - ep) * s[S_PP + 1] + s[S_V + 1] * T + T2y)
-        if _prior_pair(s, p, x, h, y0, y1, rp, nx):
+        if _prior_pair(s, p, x, h, y0, y1, rp, nx, S_KP):
             flags |= FLAG_ACC_REJECTED
     # --- position then velocity kinematics over the block (position uses the start velocity)
     s[S_PP] += s[S_V] * T + T2

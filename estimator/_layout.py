@@ -60,7 +60,9 @@ P_POS_TAU = 38  # s
 P_GYR_SCALE_RATE = 39  # √s: 2 σ_s² τ_s as a rate-proportional attitude noise density, squared
 P_MAG_GATE_TURN = 40  # relative heading error per angle turned that the magnetometer gate tolerates
 P_PREDICT_AHEAD = 41  # s the output orientation is predicted past each sample's timestamp
-NPARAM = 42
+P_ADAPT_TAU = 42  # s, time constant of the motion-intensity estimate (0: off)
+P_ADAPT_MAX = 43  # largest factor on the trajectory priors' variance
+NPARAM = 44
 
 # ---- state vector
 S_Q = 0  # 4: quaternion [w, x, y, z]
@@ -110,7 +112,9 @@ S_MDLP = 76  # low-passed heading innovation of the accepted magnetometer blocks
 S_MPHH = 77  # heading variance after the last accepted magnetometer update, rad²
 S_MROT = 78  # low-passed rotation rate |ω| for the magnetometer gate, rad/s
 S_MROTH = 79  # rad turned since the last accepted magnetometer update
-S_P = 80  # NX*NX: error covariance, row-major
+S_KV = 80  # velocity-prior variance factor estimated from its innovations
+S_KP = 81  # position-prior variance factor estimated from its innovations
+S_P = 82  # NX*NX: error covariance, row-major
 NSTATE = S_P + NX * NX
 
 # ---- per-sample flag bits

@@ -41,6 +41,12 @@ class FilterParams:
             (Ornstein-Uhlenbeck prior): hand-held or mounted motion stays within a working volume,
             so a sustained horizontal acceleration reads as tilt error, not as travel.
         position_tau_s: its correlation time (how long the sensor may stay displaced).
+        motion_adapt_tau_s: time constant of the motion-intensity estimate: the velocity and
+            position priors' variances are scaled by the low-passed excess of their innovations
+            (covariance matching, floored at 1), so a sensor carried faster or farther than
+            velocity_std_m_s / position_std_m widens its priors rather than reading the motion
+            as tilt. 0 turns it off.
+        motion_adapt_max: the largest factor on those variances (16: σ up to 4x).
         zupt_velocity_std_m_s: 1σ of the zero-velocity update while at rest.
         acc_gate: Mahalanobis² beyond which the velocity-prior update is down-weighted.
     Rest detection
@@ -119,6 +125,8 @@ class FilterParams:
     init_heading_std_rad: float = 10.0 * _DEG
     heading_var_max_rad2: float = 1.0
     predict_ahead_s: float = 0.0
+    motion_adapt_tau_s: float = 5.0
+    motion_adapt_max: float = 16.0
 
     def __post_init__(self) -> None:
         positive = {
@@ -137,6 +145,7 @@ class FilterParams:
             "velocity_std_m_s",
             "zupt_velocity_std_m_s",
             "mag_heading_std_rad",
+            "motion_adapt_max",
         }
         for f in fields(self):
             v = getattr(self, f.name)
@@ -155,6 +164,8 @@ class FilterParams:
                 f"predict_ahead_s must be within ±max_gap_s ({self.max_gap_s} s), "
                 f"got {self.predict_ahead_s!r}"
             )
+        if self.motion_adapt_max < 1.0:
+            raise ValueError(f"motion_adapt_max must be >= 1, got {self.motion_adapt_max!r}")
         if self.mag_reject_factor < 1.0:
             raise ValueError(f"mag_reject_factor must be >= 1, got {self.mag_reject_factor!r}")
 
@@ -206,6 +217,8 @@ class FilterParams:
         p[L.P_INIT_HEADING_STD] = self.init_heading_std_rad
         p[L.P_HEADING_VAR_MAX] = self.heading_var_max_rad2
         p[L.P_PREDICT_AHEAD] = self.predict_ahead_s
+        p[L.P_ADAPT_TAU] = self.motion_adapt_tau_s
+        p[L.P_ADAPT_MAX] = self.motion_adapt_max
         return p
 
 

@@ -11,8 +11,9 @@ from ._estimate import OrientationEstimate
 from ._kernel import run as _run
 from ._params import FilterParams, make_params
 
-_STATE_VERSION = 3
-_V2_S_P = 76  # where the covariance started in a version-2 state vector (restored by migration)
+_STATE_VERSION = 4
+# where the covariance started in older state vectors (restored by migration: new slots start at 0)
+_OLD_S_P = {2: 76, 3: 80}
 
 
 def check_inputs(t, gyr, acc, mag):
@@ -187,7 +188,7 @@ class OrientationFilter:
 
     def load_state(self, state: dict[str, Any]) -> None:
         """Restore a `state` dict (also restores the parameters it was saved with)."""
-        if not isinstance(state, dict) or state.get("version") not in (2, _STATE_VERSION):
+        if not isinstance(state, dict) or state.get("version") not in (*_OLD_S_P, _STATE_VERSION):
             raise ValueError(
                 f"state must be a dict saved by OrientationFilter.state (version {_STATE_VERSION})"
             )
@@ -195,9 +196,10 @@ class OrientationFilter:
         if missing:
             raise ValueError(f"state is missing {missing}; save it with OrientationFilter.state")
         vec = np.asarray(state["vector"], dtype=np.float64)
-        if state["version"] == 2 and vec.shape == (_V2_S_P + L.NX * L.NX,):
-            # version 2 had no magnetometer-consistency slots: they start from zero
-            vec = np.concatenate([vec[:_V2_S_P], np.zeros(L.S_P - _V2_S_P), vec[_V2_S_P:]])
+        old = _OLD_S_P.get(state["version"])
+        if old is not None and vec.shape == (old + L.NX * L.NX,):
+            # older versions lacked the slots just before the covariance: they start from zero
+            vec = np.concatenate([vec[:old], np.zeros(L.S_P - old), vec[old:]])
         if vec.shape != (L.NSTATE,):
             raise ValueError(f"state['vector'] must have length {L.NSTATE}, got shape {vec.shape}")
         self.params = make_params(dict(state["params"]))

@@ -326,6 +326,8 @@ def test_bad_inputs_raise_value_errors_naming_the_argument():
         OrientationFilter(update_period_s=0.0)
     with pytest.raises(ValueError, match="predict_ahead_s"):
         OrientationFilter(predict_ahead_s=1.0)  # beyond max_gap_s
+    with pytest.raises(ValueError, match="motion_adapt_max"):
+        OrientationFilter(motion_adapt_max=0.5)
     with pytest.raises(TypeError, match="unknown filter parameter"):
         OrientationFilter(gyro_noise=1.0)
     with pytest.raises(ValueError, match="state"):
@@ -482,8 +484,10 @@ def test_synthetic_magnetic_disturbance_every_interval_held(seed):
             assert np.abs(h[after] - h[i0]).max() < 2.0, (seed, a, b)
 
 
-def test_state_of_version_2_is_migrated():
-    # version 2 (before the magnetometer-consistency slots) is still restored
+@pytest.mark.parametrize(("version", "end"), [(2, "S_MDLP"), (3, "S_KV")])
+def test_older_state_versions_are_migrated(version, end):
+    # version 2 (before the magnetometer-consistency slots) and 3 (before the motion-intensity
+    # factors) are still restored: the missing slots start from zero
     from estimator import _layout as L
 
     t = np.arange(400) / 100.0
@@ -492,13 +496,14 @@ def test_state_of_version_2_is_migrated():
     f.update(t[:200], sig["gyr"][:200], sig["acc"][:200], sig["mag"][:200])
     st = f.state
     vec = np.asarray(st["vector"])
-    v2 = {
-        "version": 2,
-        "params": st["params"],
-        "vector": [float(v) for v in np.concatenate([vec[: L.S_MDLP], vec[L.S_P :]])],
+    old = {
+        "version": version,
+        "params": {k: v for k, v in st["params"].items() if not k.startswith("motion_adapt")},
+        "vector": [float(v) for v in np.concatenate([vec[: getattr(L, end)], vec[L.S_P :]])],
     }
-    g = OrientationFilter.from_state(v2)
+    g = OrientationFilter.from_state(old)
     np.testing.assert_allclose(g.covariance, f.covariance)
+    np.testing.assert_array_equal(g.quat, f.quat)
     out = g.update(t[200:], sig["gyr"][200:], sig["acc"][200:], sig["mag"][200:])
     assert np.all(np.isfinite(out.quat))
 
@@ -586,3 +591,33 @@ def test_predict_ahead_compensates_a_delayed_sensor(offline):
     ideal = incl(0.0, -half)
     assert fixed < 0.4 * raw
     assert fixed < 1.25 * ideal
+
+
+def test_motion_intensity_adaptation_helps_a_sensor_carried_fast():
+    """Carried round a 0.8 m circle at 1.26 m/s for 90 s (4x the velocity prior's 1σ) with slow
+    turns: the priors widened from their innovations give a lower tilt error than fixed ones."""
+    from replay import synthetic as syn
+
+    ramp = syn._Step(2.0, 4.0)
+    ex, ey, ez = np.eye(3)
+    traj = syn.AnalyticTrajectory(
+        [(0.0, [
+            (ez, ramp * syn._Sines([1.0, 0.5], [0.05, 0.13], [0.0, 1.0])),
+            (ey, ramp * syn._Sines(0.2, 0.21, 0.3)),
+            (ex, ramp * syn._Sines(0.2, 0.17, 0.0)),
+        ])],
+        position=[
+            ramp * syn._Sines(0.8, 0.25, 0.0, t0=2.0),
+            ramp * syn._Sines(0.8, 0.25, np.pi / 2, t0=2.0),
+            syn._Const(0.0),
+        ],
+    )  # fmt: skip
+    rec = syn.simulate(traj, duration_s=90.0, rate_hz=200.0, seed=1,
+                       sensor=SensorModel(acc_bias_sigma_m_s2=0.0), movement=lambda t: t > 10)  # fmt: skip
+
+    def incl(tau):
+        q = OrientationFilter(motion_adapt_tau_s=tau).update(rec.t, rec.gyr, rec.acc).quat
+        return _rms(incl_deg(q, rec.quat)[rec.movement])
+
+    fixed, adapted = incl(0.0), incl(5.0)
+    assert adapted < 0.92 * fixed, (adapted, fixed)
