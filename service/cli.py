@@ -125,6 +125,31 @@ def _filter_params(pairs: list[str]) -> tuple:
     return tuple(out)
 
 
+def _recorded_params(paths: list[str]) -> tuple:
+    """The filter parameters the daemon ran with, from the recordings' `.segment.json` sidecars
+    (so a replay reproduces the live estimates), when every log has one and they agree; else ()."""
+    import json
+    from pathlib import Path
+
+    found = set()
+    for p in paths:
+        side = Path(p).with_suffix(".segment.json")
+        if not side.is_file():
+            return ()
+        try:
+            params = json.loads(side.read_text())["filter_state"]["params"]
+        except (OSError, ValueError, KeyError, TypeError):
+            return ()
+        found.add(tuple(sorted(params.items())))
+    if len(found) != 1:
+        return ()
+    (params,) = found
+    print(
+        "note: filter parameters from the daemon's recording (.segment.json); --filter overrides them"
+    )
+    return params
+
+
 def _run_replay(args) -> int:
     from replay import batch, runner
 
@@ -140,6 +165,8 @@ def _run_replay(args) -> int:
                 f"--{what if what == 'plot' else 'o'} {target}: no folder {os.path.dirname(target)!r}"
             )
     many = len(paths) > 1 or len(args.logs) > 1 or any(c in args.logs[0] for c in "*?[")
+    # the daemon's own parameters first (a replay then reproduces the live estimates), --filter on top
+    params = tuple({**dict(_recorded_params(paths)), **dict(_filter_params(args.filter))}.items())
     options = batch.ReplayOptions(
         offline=args.offline,
         use_mag=not args.no_mag,
@@ -149,7 +176,7 @@ def _run_replay(args) -> int:
         can_layout=args.can_layout,
         can_signals=args.can_signals,
         calibration=args.calibration,
-        filter_params=_filter_params(args.filter),
+        filter_params=params,
         sensor_id=args.sensor_id,
         force_calibration=args.force_calibration,
         output=args.output,

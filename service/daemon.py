@@ -284,6 +284,11 @@ class Daemon:
             print(f"orient daemon: sensor: {exc}", file=sys.stderr)
             return 1
         log.info("sensor ready", extra=kv(**{k: v for k, v in self.sensor_desc.items()}))
+        ahead = predict_ahead_for(cfg.filter, self.sensor_desc)
+        if ahead is not None:
+            self.filter = OrientationFilter(**{**cfg.filter, "predict_ahead_s": ahead})
+            self.sensor_desc["predict_ahead_s"] = ahead
+            log.info("gyro delay compensated", extra=kv(predict_ahead_s=ahead))
         self.period_ns = 1e9 / self.sensor_desc["odr_hz"]
         self.ctx = zmq.Context(io_threads=1)
         self.publisher = self.control = self.recorder = self.view = None
@@ -550,6 +555,15 @@ class Daemon:
             sys.stdout.flush()
         except (BlockingIOError, BrokenPipeError):
             pass
+
+
+def predict_ahead_for(filter_params: dict, desc: dict) -> float | None:
+    """The filter's predict_ahead_s for the opened sensor: its datasheet gyro delay less half a
+    sample interval, unless the [filter] table sets it (None: keep the filter as configured)."""
+    delay = (desc.get("config") or {}).get("gyro_delay_s")
+    if "predict_ahead_s" in filter_params or delay is None:
+        return None
+    return float(delay) - 0.5 / float(desc["odr_hz"])
 
 
 def _warm_up(params: dict) -> None:

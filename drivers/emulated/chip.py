@@ -119,8 +119,12 @@ class ChipModel:
         if k > cap:
             self._update_registers_at(last_tick)
 
+    def output_delay_s(self) -> float:
+        """How far the outputs lag the motion (the chip's low-pass filter delay), s."""
+        return 0.0
+
     def _emit(self, times: np.ndarray) -> None:
-        gyr, acc, mag, temp = self.motion.sample(times * 1e-9)
+        gyr, acc, mag, temp = self.motion.sample(times * 1e-9 - self.output_delay_s())
         if self.stuck and self._last_values is not None:
             g, a, m, t = self._last_values
             gyr = np.broadcast_to(g, gyr.shape)
@@ -134,7 +138,7 @@ class ChipModel:
         self.on_samples(times, gyr, acc, mag, temp)
 
     def _update_registers_at(self, t_ns: float) -> None:
-        gyr, acc, mag, temp = self.motion.sample(np.array([t_ns * 1e-9]))
+        gyr, acc, mag, temp = self.motion.sample(np.array([t_ns * 1e-9 - self.output_delay_s()]))
         self.on_data_registers(gyr[0], acc[0], mag[0], float(temp[0]))
 
     # -- FIFO helpers ---------------------------------------------------------------------------

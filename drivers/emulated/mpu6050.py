@@ -57,6 +57,12 @@ class MPU6050Model(ChipModel):
     def overwrites(self) -> bool:
         return True
 
+    # DLPF_CFG -> gyro delay, s (register map, CONFIG): the emulator delays every output by it
+    dlpf_delay_s = (0.98e-3, 1.9e-3, 2.8e-3, 4.8e-3, 8.3e-3, 13.4e-3, 18.6e-3, 0.98e-3)
+
+    def output_delay_s(self) -> float:
+        return self.dlpf_delay_s[self.regs[CONFIG] & 0x07]
+
     def period_ns(self) -> float | None:
         if self.regs[PWR_MGMT_1] & 0x40:
             return None
@@ -160,6 +166,7 @@ class MPU6500Model(MPU6050Model):
     fifo_capacity = 512
     gyro_startup_s = 0.035
     temp_sensitivity, temp_offset_c = 333.87, 21.0
+    dlpf_delay_s = (0.97e-3, 2.9e-3, 3.9e-3, 5.9e-3, 9.9e-3, 17.85e-3, 33.48e-3, 0.17e-3)
 
     def overwrites(self) -> bool:
         return not self.regs[CONFIG] & 0x40

@@ -55,6 +55,9 @@ class ChipConfig:
     accel_lpf_hz: float | None
     fifo_samples: int  # how many samples the FIFO holds before it overflows
     extra: dict = field(default_factory=dict)
+    # s the gyro's output lags the motion (its low-pass filter's delay in the datasheet); None
+    # where the datasheet gives none. The daemon compensates it (the filter's predict_ahead_s).
+    gyro_delay_s: float | None = None
 
 
 @dataclass

@@ -62,6 +62,9 @@ DLPF_GYRO_HZ_6050 = {1: 188.0, 2: 98.0, 3: 42.0, 4: 20.0, 5: 10.0, 6: 5.0}
 DLPF_ACCEL_HZ_6050 = {1: 184.0, 2: 94.0, 3: 44.0, 4: 21.0, 5: 10.0, 6: 5.0}
 DLPF_GYRO_HZ_6500 = {1: 184.0, 2: 92.0, 3: 41.0, 4: 20.0, 5: 10.0, 6: 5.0}
 A_DLPF_HZ_6500 = {1: 218.1, 2: 99.0, 3: 44.8, 4: 21.2, 5: 10.2, 6: 5.05}  # ACCEL_CONFIG 2 table
+# DLPF_CFG -> the gyro's delay, s (the "Delay" column of the same tables).
+DLPF_GYRO_DELAY_S_6050 = {1: 1.9e-3, 2: 2.8e-3, 3: 4.8e-3, 4: 8.3e-3, 5: 13.4e-3, 6: 18.6e-3}
+DLPF_GYRO_DELAY_S_6500 = {1: 2.9e-3, 2: 3.9e-3, 3: 5.9e-3, 4: 9.9e-3, 5: 17.85e-3, 6: 33.48e-3}
 INTERNAL_RATE_HZ = 1000.0
 
 # AK8963 (datasheet "Register map" and the register descriptions).
@@ -92,6 +95,7 @@ class MPU6050(I2CImu):
     reset_delay_s = 0.100  # wait after DEVICE_RESET (PWR_MGMT_1) (Linux inv_mpu uses 100 ms too)
     gyro_startup_s = 0.030  # PS 6.1 "Gyroscope Start-Up Time", typ 30 ms
     dlpf_gyro_hz = DLPF_GYRO_HZ_6050
+    dlpf_gyro_delay_s = DLPF_GYRO_DELAY_S_6050
     dlpf_accel_hz = DLPF_ACCEL_HZ_6050
     no_overwrite_mode = False
     temp_sensitivity = 340.0  # LSB/°C, T = raw / 340 + 36.53 (TEMP_OUT_H/L)
@@ -135,6 +139,7 @@ class MPU6050(I2CImu):
             accel_lpf_hz=alpf,
             fifo_samples=self.fifo_bytes // self._packet_size(),
             extra={"dlpf_cfg": dlpf, "smplrt_div": div},
+            gyro_delay_s=self.dlpf_gyro_delay_s[dlpf],
         )
 
     def _configure_accel_lpf(self, dlpf: int) -> float:
@@ -214,6 +219,7 @@ class MPU6500(MPU6050):
     fifo_bytes = 512  # PS-MPU-6500A: 512-byte FIFO
     gyro_startup_s = 0.035  # PS-MPU-6500A "Gyroscope Start-Up Time", typ 35 ms
     dlpf_gyro_hz = DLPF_GYRO_HZ_6500
+    dlpf_gyro_delay_s = DLPF_GYRO_DELAY_S_6500
     no_overwrite_mode = True
     temp_sensitivity = 333.87  # RM-MPU-6500A TEMP_OUT: TEMP_degC = TEMP_OUT / 333.87 + 21
     temp_offset_c = 21.0

@@ -78,7 +78,10 @@ def test_known_motion_and_sample_times(name):
     err = b.t_ns - ticks[:n]
     assert np.all(np.abs(err[n // 4 :]) < 1.0 * period), np.abs(err).max() / period
     assert np.all(np.diff(b.t_ns) > 0)
-    gyr_true, acc_true, mag_true, _ = r.chip.motion.sample(ticks[:n] * 1e-9)
+    # the chip's outputs show the motion its low-pass delay ago (0 for chips that model none)
+    lag = r.chip.output_delay_s()
+    assert lag == (d.config.gyro_delay_s or 0.0)
+    gyr_true, acc_true, mag_true, _ = r.chip.motion.sample(ticks[:n] * 1e-9 - lag)
     assert np.allclose(b.gyr, gyr_true, atol=2e-3)
     if name == "BMI088":  # the accelerometer is held between its own samples
         assert np.allclose(b.acc, acc_true, atol=0.5)
@@ -263,3 +266,25 @@ def test_lsm6dsox_keeps_half_read_time_slots():
     b = d.read()
     assert len(b) == n_slots and len(d._carry) == 7
     assert len(_run(r, d, 1)) > 0
+
+
+# The "Delay" column of the gyro DLPF tables: RM-MPU-6000A register 26 (MPU-6050), RM-MPU-6500A and
+# RM-MPU-9250A register 26 (FCHOICE_B = 0), in ms, against the bandwidth asked for.
+GYRO_DELAY_MS = {
+    "MPU6050": {188.0: 1.9, 98.0: 2.8, 42.0: 4.8, 20.0: 8.3, 10.0: 13.4, 5.0: 18.6},
+    "MPU6500": {184.0: 2.9, 92.0: 3.9, 41.0: 5.9, 20.0: 9.9, 10.0: 17.85, 5.0: 33.48},
+    "MPU9250": {184.0: 2.9, 92.0: 3.9, 41.0: 5.9, 20.0: 9.9, 10.0: 17.85, 5.0: 33.48},
+}
+
+
+@pytest.mark.parametrize("name", sorted(GYRO_DELAY_MS))
+def test_mpu_drivers_report_the_datasheet_gyro_delay(name):
+    for lpf_hz, delay_ms in GYRO_DELAY_MS[name].items():
+        d = rig(name).driver(odr_hz=RATE[name], lpf_hz=lpf_hz)
+        assert d.config.gyro_lpf_hz == lpf_hz
+        assert d.config.gyro_delay_s == pytest.approx(delay_ms * 1e-3)
+
+
+def test_chips_without_a_datasheet_delay_report_none():
+    for name in sorted(set(ALL) - set(GYRO_DELAY_MS)):
+        assert rig(name).driver(odr_hz=RATE[name]).config.gyro_delay_s is None

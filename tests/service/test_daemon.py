@@ -108,9 +108,13 @@ def test_replay_of_the_recording_reproduces_the_live_estimates(tmp_path):
     (path,) = _mcaps(rec_dir)
     written = read_estimates(path)
     rec = read_mcap(path)
-    # Replay as `orient replay` does (a fresh filter, the file's own time origin), in another
-    # chunking than the daemon's FIFO bursts.
-    f = OrientationFilter()
+    # Replay as `orient replay` does (a fresh filter with the parameters the daemon ran with, from
+    # the sidecar, and the file's own time origin), in another chunking than the FIFO bursts.
+    params = json.loads(path.with_suffix(".segment.json").read_text())["filter_state"]["params"]
+    # the simulated MPU-9250 at 500 Hz, default low-pass rate/4 -> nearest 92 Hz (DLPF_CFG 2,
+    # 3.9 ms in RM-MPU-9250A): the daemon predicts that far ahead, less half a sample interval
+    assert params["predict_ahead_s"] == pytest.approx(3.9e-3 - 0.5 / 500.0)
+    f = OrientationFilter(**params)
     parts = [
         f.update(
             rec.t[i : i + 777], rec.gyr[i : i + 777], rec.acc[i : i + 777], rec.mag[i : i + 777]
@@ -133,6 +137,7 @@ def test_replay_of_the_recording_reproduces_the_live_estimates(tmp_path):
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert "final gyro bias" in out.stdout
+    assert "filter parameters from the daemon's recording" in out.stdout
 
 
 def test_rotated_segments_each_replay_exactly_from_their_sidecar(tmp_path):
@@ -205,3 +210,13 @@ def test_simulate_flag_prints_a_live_line(tmp_path):
     lines = [x for x in lines + out.splitlines() if "yaw" in x]
     assert lines and "error vs truth" in lines[-1] and "Hz" in lines[-1]
     assert "level=info" in err and "sensor ready" in err
+
+
+def test_predict_ahead_follows_the_chip_delay_unless_configured():
+    from service.daemon import predict_ahead_for
+
+    desc = {"odr_hz": 200.0, "config": {"gyro_delay_s": 4.8e-3}}
+    assert predict_ahead_for({}, desc) == pytest.approx(4.8e-3 - 2.5e-3)
+    assert predict_ahead_for({"predict_ahead_s": 0.0}, desc) is None  # the [filter] table wins
+    assert predict_ahead_for({}, {"odr_hz": 200.0, "config": {"gyro_delay_s": None}}) is None
+    assert predict_ahead_for({}, {"odr_hz": 200.0, "config": None}) is None  # CAN: no chip config
