@@ -90,6 +90,7 @@ from ._layout import (
     S_FLAGS,
     S_GLP,
     S_GN,
+    S_GOOD,
     S_GS,
     S_GT,
     S_HINIT,
@@ -393,8 +394,10 @@ def _prior_pair(s, p, x, h, y0, y1, r, nx, ks):
     if tau > 0.0 and r > 0.0:
         beta = 1.0 - math.exp(-s[S_BT] / tau)
         excess = (0.5 * (e0 * e0 + e1 * e1 - s00 - s11)) / r
-        s[ks] += beta * (excess - s[ks])
-        r *= min(max(s[ks], 1.0), p[P_ADAPT_MAX])
+        # the estimate is kept within [0, max] so that one violent push cannot wind it up
+        # for minutes after (it recovers within a few time constants)
+        s[ks] = min(max(s[ks] + beta * (excess - s[ks]), 0.0), p[P_ADAPT_MAX])
+        r *= max(s[ks], 1.0)
     s00 += r
     s11 += r
     det = s00 * s11 - s01 * s01
@@ -719,12 +722,14 @@ def _store_std(s):
 
 
 @njit(cache=True, inline="always")
-def _write_q(out_q, i, q0, q1, q2, q3, s, gx, gy, gz, lead):
-    """out_q[i] = q, predicted `lead` s past the timestamp with the bias-corrected rate (a
-    sensor delay's compensation; the state itself is not moved)."""
+def _write_q(out_q, i, q0, q1, q2, q3, s, lead):
+    """out_q[i] = q, predicted `lead` s past the timestamp with the last valid gyro sample less
+    the bias (a sensor delay's compensation; the state itself is not moved)."""
     if lead != 0.0:
         e0, e1, e2, e3, _ = qexp(
-            (gx - s[S_B]) * lead, (gy - s[S_B + 1]) * lead, (gz - s[S_B + 2]) * lead
+            (s[S_GOOD] - s[S_B]) * lead,
+            (s[S_GOOD + 1] - s[S_B + 1]) * lead,
+            (s[S_GOOD + 2] - s[S_B + 2]) * lead,
         )
         q0, q1, q2, q3 = qmul(q0, q1, q2, q3, e0, e1, e2, e3)
     out_q[i, 0] = q0
@@ -856,7 +861,11 @@ def run(
                 for k in range(3):
                     out_b[i, k] = s[S_B + k]
                     out_std[i, k] = s[S_STD + k]
-                _write_q(out_q, i, q0, q1, q2, q3, s, gx, gy, gz, lead if g_ok else 0.0)
+                if g_ok:
+                    s[S_GOOD] = gx
+                    s[S_GOOD + 1] = gy
+                    s[S_GOOD + 2] = gz
+                _write_q(out_q, i, q0, q1, q2, q3, s, lead)
                 if want_rec and rec_n[0] < rec.shape[0]:
                     # record 0: the initial prior (no transition before it)
                     nxu = _nx_used(p)
@@ -1034,7 +1043,11 @@ def run(
             flags |= int(s[S_FLAGS])
         else:
             flags |= int(s[S_FLAGS]) & (FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED)
-        _write_q(out_q, i, q0, q1, q2, q3, s, gx, gy, gz, lead if g_ok else 0.0)
+        if g_ok:
+            s[S_GOOD] = gx
+            s[S_GOOD + 1] = gy
+            s[S_GOOD + 2] = gz
+        _write_q(out_q, i, q0, q1, q2, q3, s, lead)
         out_b[i, 0] = s[S_B]
         out_b[i, 1] = s[S_B + 1]
         out_b[i, 2] = s[S_B + 2]

@@ -72,7 +72,7 @@ class FilterParams:
             a sensor whose samples lag their timestamps (the output filter's group delay,
             transport delay): set it to that delay minus half the sample interval, because the
             integration already takes a gyro sample as the mean rate over the interval ending at
-            its timestamp. `replay.metrics.gyro_delay` measures the delay against a reference.
+            its timestamp. `replay.delay.gyro_delay` measures the delay against a reference.
             Negative values predict backwards. 0 (default) trusts the timestamps.
         update_period_s: covariance and correction rate.
         max_gap_s: longer sample spacings are gaps (no integration, covariance widened).

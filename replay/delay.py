@@ -84,24 +84,35 @@ def fit_gyro_delay(
         raise ValueError(f"max_delay_s must be > 0 s, got {max_delay_s!r}")
     tm, rate = _reference_rate(t, q_ref, movement)
     dt = float(np.median(np.diff(t)))
-    inside = (tm > t[0] + max_delay_s) & (tm < t[-1] - max_delay_s)
+    steps = int(np.ceil(max_delay_s / dt))
+    reach = (steps + 1) * dt  # the largest shift tried (the coarse grid, then ±1 sample)
+    # skipped (non-finite) gyro samples are left out: the gyro is interpolated over the others
+    good = np.all(np.isfinite(gyr), axis=1)
+    t, gyr = t[good], gyr[good]
+    if t.shape[0] < 3:
+        raise ValueError("gyro_delay needs at least 3 finite gyro samples")
+    inside = (tm > t[0] + reach) & (tm < t[-1] - reach)
     tm, rate = tm[inside], rate[inside]
     if len(tm) < 100 or float(np.sqrt(np.mean(np.sum(rate**2, axis=1)))) < 0.05:
         raise ValueError(
             "gyro_delay needs at least 100 finite reference samples in motion (rates above "
             "about 3 °/s) to measure a delay"
         )
-    steps = int(np.ceil(max_delay_s / dt))
     grid = dt * np.arange(-steps, steps + 1)
     cost = np.array([_misfit(t, gyr, tm, rate, s) for s in grid])
     k = int(np.argmin(cost))
+    if k in (0, len(grid) - 1):
+        raise ValueError(
+            f"the gyro delay is beyond the search range ±{1e3 * max_delay_s:g} ms (the misfit "
+            "is least at its edge): widen it"
+        )
     fine = grid[k] + dt * np.linspace(-1.0, 1.0, 41)
     fcost = np.array([_misfit(t, gyr, tm, rate, s) for s in fine])
     j = int(np.clip(np.argmin(fcost), 1, len(fine) - 2))
     c0, c1, c2 = fcost[j - 1 : j + 2]
     h = fine[1] - fine[0]
     denom = c0 - 2.0 * c1 + c2
-    offset = 0.5 * h * (c0 - c2) / denom if denom > 0 else 0.0
+    offset = min(max(0.5 * h * (c0 - c2) / denom, -h), h) if denom > 0 else 0.0
     return DelayFit(float(fine[j] + offset), grid, cost, tm, rate)
 
 

@@ -131,23 +131,31 @@ def _recorded_params(paths: list[str]) -> tuple:
     import json
     from pathlib import Path
 
-    found = set()
+    from estimator import OrientationFilter
+
+    found = {}
     for p in paths:
         side = Path(p).with_suffix(".segment.json")
         if not side.is_file():
+            if found:
+                print(f"note: {p} has no .segment.json: the daemon's parameters are not used")
             return ()
         try:
-            params = json.loads(side.read_text())["filter_state"]["params"]
-        except (OSError, ValueError, KeyError, TypeError):
+            params = dict(json.loads(side.read_text())["filter_state"]["params"])
+            OrientationFilter(**params)  # from another version, or edited: not usable
+        except Exception as exc:
+            print(f"note: {side}: its filter parameters are not usable ({exc}); defaults used")
             return ()
-        found.add(tuple(sorted(params.items())))
-    if len(found) != 1:
+        found[p] = tuple(sorted(params.items()))
+    if len(set(found.values())) > 1:
+        print("note: the recordings' sidecars disagree on the filter parameters; defaults used")
         return ()
-    (params,) = found
+    if not found:
+        return ()
     print(
         "note: filter parameters from the daemon's recording (.segment.json); --filter overrides them"
     )
-    return params
+    return next(iter(found.values()))
 
 
 def _run_replay(args) -> int:

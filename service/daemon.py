@@ -286,9 +286,12 @@ class Daemon:
         log.info("sensor ready", extra=kv(**{k: v for k, v in self.sensor_desc.items()}))
         ahead = predict_ahead_for(cfg.filter, self.sensor_desc)
         if ahead is not None:
-            self.filter = OrientationFilter(**{**cfg.filter, "predict_ahead_s": ahead})
-            self.sensor_desc["predict_ahead_s"] = ahead
-            log.info("gyro delay compensated", extra=kv(predict_ahead_s=ahead))
+            try:
+                self.filter = OrientationFilter(**{**cfg.filter, "predict_ahead_s": ahead})
+                self.sensor_desc["predict_ahead_s"] = ahead
+                log.info("gyro delay compensated", extra=kv(predict_ahead_s=ahead))
+            except ValueError as exc:  # e.g. a max_gap_s shorter than the delay
+                log.warning("gyro delay not compensated", extra=kv(error=str(exc)))
         self.period_ns = 1e9 / self.sensor_desc["odr_hz"]
         self.ctx = zmq.Context(io_threads=1)
         self.publisher = self.control = self.recorder = self.view = None

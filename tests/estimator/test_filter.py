@@ -546,23 +546,53 @@ def test_numpy_scalar_parameters_and_bad_states():
 
 
 def test_predict_ahead_is_the_orientation_that_far_past_the_timestamp():
-    """A constant rate about a fixed axis: the output at predict_ahead_s = d is the truth at t + d
-    (scipy's rotation as the oracle), before and after the filter's own corrections."""
-    rate = 200.0
-    t = np.arange(2000) / rate
-    w = np.array([0.0, 0.0, 1.5])  # rad/s about vertical: gravity does not move in the body
-    gyr = np.tile(w, (t.size, 1))
-    acc = np.tile([0.0, 0.0, G], (t.size, 1))
-    base = OrientationFilter(gyro_bias_init_std_rad_s=1e-9).update(t, gyr, acc)
+    """The output at predict_ahead_s = d is the unpredicted output turned on by the body rate for
+    d: q ⊗ Exp((ω − b) d) (scipy's composition as the oracle), on turns about every axis, so the
+    body-side composition is told from the world side."""
+    rec = generate("fast-rotation", seed=2, duration_s=20.0, rate_hz=200.0)
     d = 0.004
-    led = OrientationFilter(gyro_bias_init_std_rad_s=1e-9, predict_ahead_s=d).update(t, gyr, acc)
-    want = (Rotation.from_quat(base.quat[:, [1, 2, 3, 0]]) * Rotation.from_rotvec(w * d)).as_quat()
+    base = OrientationFilter().update(rec.t, rec.gyr, rec.acc)
+    led = OrientationFilter(predict_ahead_s=d).update(rec.t, rec.gyr, rec.acc)
+    np.testing.assert_array_equal(led.gyro_bias, base.gyro_bias)  # the state is not moved
+    q = Rotation.from_quat(base.quat[:, [1, 2, 3, 0]])
+    step = Rotation.from_rotvec((rec.gyr - base.gyro_bias) * d)
     got = Rotation.from_quat(led.quat[:, [1, 2, 3, 0]])
-    err = (got.inv() * Rotation.from_quat(want)).magnitude()
-    assert err.max() < 1e-9
-    # and it is a real lead: 1.5 rad/s × 4 ms = 0.34° of heading ahead of the unpredicted output
-    lead = (Rotation.from_quat(base.quat[:, [1, 2, 3, 0]]).inv() * got).as_rotvec()
-    np.testing.assert_allclose(lead[10:, 2], 1.5 * d, rtol=1e-6)
+    assert (got.inv() * (q * step)).magnitude().max() < 1e-9
+    # the world-side composition would be visibly different on these turns
+    assert np.median((got.inv() * (step * q)).magnitude()) > 1e-3
+
+
+def test_predict_ahead_holds_the_last_rate_over_a_skipped_gyro_sample():
+    """A NaN gyro sample: the prediction uses the last valid rate, so the output does not step
+    back by ω·d there and jump forward after."""
+    rec = generate("fast-rotation", seed=2, duration_s=10.0, rate_hz=200.0)
+    gyr = rec.gyr.copy()
+    k = 1200
+    gyr[k] = np.nan
+    out = OrientationFilter(predict_ahead_s=0.006).update(rec.t, gyr, rec.acc)
+    assert out.skipped[k]
+    steps = np.rad2deg(rot.angle(out.quat[k - 3 : k + 4], out.quat[k - 2 : k + 5]))
+    typical = np.rad2deg(rot.angle(out.quat[k - 20 : k - 5], out.quat[k - 19 : k - 4])).max()
+    assert steps.max() < 1.5 * typical + 0.05, (steps, typical)
+
+
+def test_motion_adaptation_recovers_after_a_violent_push():
+    """A 2 s, 3 g horizontal shove out 6 m and back: the priors widen during it, never beyond
+    motion_adapt_max, and are back within a few time constants after, not minutes."""
+    from estimator import _layout as L
+
+    rate = 200.0
+    t = np.arange(int(60 * rate)) / rate
+    acc = np.tile([0.0, 0.0, G], (t.size, 1))
+    push = (t > 20.0) & (t < 22.0)
+    acc[push, 0] += 3.0 * G * np.cos(np.pi * (t[push] - 20.0))  # x = 6 m (1 - cos(πt)) / 2
+    f = OrientationFilter()
+    f.update(t[t < 22.5], np.zeros((int((t < 22.5).sum()), 3)), acc[t < 22.5])
+    assert f._s[L.S_KP] > 1.0 or f._s[L.S_KV] > 1.0  # widened during the push
+    assert max(f._s[L.S_KP], f._s[L.S_KV]) <= f.params.motion_adapt_max
+    rest = t >= 22.5
+    f.update(t[rest], np.zeros((int(rest.sum()), 3)), acc[rest])
+    assert f._s[L.S_KP] <= 1.0 and f._s[L.S_KV] <= 1.0  # 37 s (7 time constants) later
 
 
 @pytest.mark.parametrize("offline", [False, True])

@@ -41,3 +41,19 @@ def test_needs_motion_and_matching_shapes():
         gyro_delay(rec.t, rec.gyr, rec.quat[:, :3])
     with pytest.raises(ValueError, match="movement must have shape"):
         gyro_delay(rec.t, rec.gyr, rec.quat, np.ones(5, dtype=bool))
+
+
+def test_skipped_gyro_samples_are_left_out():
+    model = SensorModel(output_delay_s=0.010)
+    rec = generate("fast-rotation", seed=5, duration_s=20.0, rate_hz=200.0, sensor=model)
+    gyr = rec.gyr.copy()
+    gyr[np.arange(50, gyr.shape[0], 97)] = np.nan  # skipped samples, as a log may hold them
+    assert abs(gyro_delay(rec.t, gyr, rec.quat) - 0.010) < 0.1 / 200.0
+
+
+def test_a_delay_beyond_the_search_range_is_an_error_not_a_guess():
+    model = SensorModel(output_delay_s=0.030)
+    rec = generate("fast-rotation", seed=5, duration_s=20.0, rate_hz=200.0, sensor=model)
+    with pytest.raises(ValueError, match="beyond the search range"):
+        gyro_delay(rec.t, rec.gyr, rec.quat, max_delay_s=0.01)
+    assert abs(gyro_delay(rec.t, rec.gyr, rec.quat, max_delay_s=0.05) - 0.030) < 0.1 / 200.0

@@ -69,3 +69,40 @@ def test_demo_runs_as_the_installed_script():
     assert "against the exact truth" in proc.stdout
     total = float(proc.stdout.split("RMSE total")[1].split("°")[0])
     assert total < 5.0
+
+
+def test_replay_takes_the_daemons_parameters_from_sidecars_and_ignores_bad_ones(tmp_path, capsys):
+    """`orient replay` on logs with `.segment.json` sidecars: their filter parameters are used when
+    they are valid and agree, and a malformed or disagreeing sidecar is a note, not a traceback."""
+    import json
+
+    from estimator import OrientationFilter
+    from replay.synthetic import generate
+    from service.cli import _recorded_params
+
+    logs = []
+    for i in range(2):
+        path = tmp_path / f"log{i}.csv"
+        formats.write(path, generate("slow-rotation", seed=i, duration_s=3.0, rate_hz=100.0))
+        logs.append(str(path))
+    params = OrientationFilter(predict_ahead_s=0.002).params.to_dict()
+
+    def side(i, doc):
+        (tmp_path / f"log{i}.segment.json").write_text(json.dumps(doc))
+
+    assert _recorded_params(logs) == ()  # no sidecars
+    side(0, {"filter_state": {"params": params}})
+    side(1, {"filter_state": {"params": params}})
+    got = dict(_recorded_params(logs))
+    assert got["predict_ahead_s"] == 0.002 and OrientationFilter(**got).params.to_dict() == params
+    side(1, {"filter_state": {"params": {**params, "predict_ahead_s": 0.0}}})
+    assert _recorded_params(logs) == ()
+    assert "disagree" in capsys.readouterr().out
+    for bad in (
+        {"filter_state": {"params": None}},
+        {"filter_state": {"params": {"nope": 1.0}}},
+        [],
+    ):
+        side(1, bad)
+        assert _recorded_params(logs) == ()
+        assert "not usable" in capsys.readouterr().out
