@@ -15,6 +15,10 @@ Model (all SI, world ENU, body-to-world quaternion q, R = R(q)):
             even when the velocity prior alone (whose information on a constant tilt grows only
             linearly in time) would take tens of seconds.
   acc bias  optional body-frame accelerometer bias states (prior 0 by default = off).
+  adaptive  the velocity and position priors' variances follow the motion's intensity: a low-passed
+            covariance-matching estimate from their own innovations, bounded to [1, max].
+  output    q, predicted predict_ahead_s past the timestamp with the last valid rate (a sensor's
+            delay compensated); the state itself is not moved.
 Covariance work (propagation and all measurement updates) runs once per block of `update_period_s`;
 the per-sample path only integrates and accumulates, which keeps it at a few hundred flops.
 """
