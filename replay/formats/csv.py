@@ -13,7 +13,7 @@ The layout is a contract (other tools write and read it):
 | `movement` | 0 or 1: the samples a metric scores | optional |
 
 Column order does not matter and unknown columns are ignored (their names are kept in
-`meta["ignored_columns"]`). Floats are written with `repr`, so they read back bit for bit; an
+`meta["ignored_columns"]`). Floats are written so they read back bit for bit (`numtext`); an
 empty cell in an optional float column reads as NaN. `t_ns` is parsed as int64 directly, never
 through float64: the exact stamps are kept in `meta["t_ns"]` and `Recording.t` is seconds since the
 first stamp (`meta["t0_ns"]`), since float64 seconds cannot hold nanoseconds since 1970.
@@ -29,9 +29,17 @@ from typing import Any
 
 import numpy as np
 
+from replay.formats import numtext
 from replay.recording import Recording
 
-__all__ = ["EstimatesCsvWriter", "iter_csv", "read_csv", "write_csv", "write_estimates_csv"]
+__all__ = [
+    "EstimatesCsvWriter",
+    "RowText",
+    "iter_csv",
+    "read_csv",
+    "write_csv",
+    "write_estimates_csv",
+]
 
 _GYR = ("gyr_x", "gyr_y", "gyr_z")
 _ACC = ("acc_x", "acc_y", "acc_z")
@@ -43,6 +51,7 @@ _OPTIONAL = {  # Recording attribute -> its columns
 _MOVEMENT = "movement"
 _BOOL = {"0": False, "1": True, "false": False, "true": True}
 _CHUNK_ROWS = 65536
+_NP_TYPES = {"float": np.float64, "int": np.int64, "bool": np.int8}
 
 
 # --------------------------------------------------------------------------------------------
@@ -125,33 +134,52 @@ class EstimatesCsvWriter:
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = os.fspath(path)
         self._file = None
+        self._input_columns: list[str] | None = None  # set when the rows are copied verbatim
 
     def write(self, recording: Recording, estimate) -> None:
+        estimates = [
+            (_OPTIONAL["quat"], estimate.quat),
+            (_OPTIONAL["gyro_bias"], estimate.gyro_bias),
+            (("std_x", "std_y", "std_z"), estimate.attitude_std),
+            (("rest",), estimate.rest.astype(np.float64)),
+            (("flags",), estimate.flags.astype(np.float64)),
+        ]
+        first = self._file is None
+        if first:
+            self._file = open(self.path, "wb")  # closed in close()
+            rows = recording.meta.get("csv_rows")
+            if isinstance(rows, RowText) and rows.holds(recording):
+                # A CSV log: its rows copied as they are, the estimate appended after them.
+                self._input_columns = list(recording.meta["columns"])
+                truth = {c: "true_" + c for c in (*_OPTIONAL["quat"], *_OPTIONAL["gyro_bias"])}
+                names = [truth.get(c, c) for c in self._input_columns]
+                names += [c for cols, _ in estimates for c in cols]
+                self._file.write((",".join(names) + "\n").encode())
+        if self._input_columns is not None:
+            rows = recording.meta.get("csv_rows")
+            new = [value for _, value in estimates]
+            if isinstance(rows, RowText) and rows.holds(recording):
+                text = numtext.rows(new, prefix=rows.text, starts=rows.starts, ends=rows.ends)
+            else:  # a chunk without its text (read again by the careful reader): same columns
+                text = numtext.rows([*_input_cells(recording, self._input_columns), *new])
+            self._file.write(text)
+            self._file.flush()
+            return
         extra = []
         if recording.quat is not None:
             extra.append((tuple("true_" + c for c in _OPTIONAL["quat"]), recording.quat))
         if recording.gyro_bias is not None:
             extra.append((tuple("true_" + c for c in _OPTIONAL["gyro_bias"]), recording.gyro_bias))
-        extra += [
-            (_OPTIONAL["quat"], estimate.quat),
-            (_OPTIONAL["gyro_bias"], estimate.gyro_bias),
-            (("std_x", "std_y", "std_z"), estimate.attitude_std),
-            (("rest",), estimate.rest.astype(np.float64)[:, None]),
-            (("flags",), estimate.flags.astype(np.float64)[:, None]),
-        ]
         columns = [(_GYR, recording.gyr), (_ACC, recording.acc)]
         if recording.mag is not None:
             columns.append((_OPTIONAL["mag"], recording.mag))
         exact = _exact_t_ns(recording)
-        first = self._file is None
-        if first:
-            self._file = open(self.path, "w", newline="", encoding="utf-8")  # closed in close()
         _write_rows(
             self._file,
             recording,
             "t" if exact is None else "t_ns",
             exact,
-            columns + extra,
+            columns + extra + [(names, v.reshape(len(v), -1)) for names, v in estimates],
             header=first,
         )
         self._file.flush()
@@ -167,12 +195,33 @@ class EstimatesCsvWriter:
         self.close()
 
 
+def _input_cells(recording: Recording, names: list[str]) -> list[np.ndarray]:
+    """The columns `names` of a CSV log, from the samples read (the same values as the text)."""
+    groups = {c: (attr, i) for attr, cols in _OPTIONAL.items() for i, c in enumerate(cols)}
+    groups.update({c: ("gyr", i) for i, c in enumerate(_GYR)})
+    groups.update({c: ("acc", i) for i, c in enumerate(_ACC)})
+    cells = []
+    for c in names:
+        if c == "t":
+            cells.append(recording.t)
+        elif c == "t_ns":
+            cells.append(np.asarray(recording.meta["t_ns"], dtype=np.int64))
+        elif c == _MOVEMENT:
+            cells.append(recording.movement)
+        else:
+            attr, i = groups[c]
+            cells.append(getattr(recording, attr)[:, i])
+    return cells
+
+
 def _write_table(path, recording: Recording, time_column: str, exact, columns) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as f:
+    with open(path, "wb") as f:
         _write_rows(f, recording, time_column, exact, columns, header=True)
 
 
 def _write_rows(f, recording: Recording, time_column: str, exact, columns, header: bool) -> None:
+    """Header (if asked) and rows into the binary file `f`, `_CHUNK_ROWS` rows a formatting pass
+    (`numtext`: every float reads back bit for bit)."""
     names: list[str] = [time_column]
     for cols, _ in columns:
         names.extend(cols)
@@ -181,20 +230,14 @@ def _write_rows(f, recording: Recording, time_column: str, exact, columns, heade
     if movement is not None:
         names.append(_MOVEMENT)
     if header:
-        f.write(",".join(names) + "\n")
+        f.write((",".join(names) + "\n").encode())
     for start in range(0, len(recording), _CHUNK_ROWS):
         stop = min(start + _CHUNK_ROWS, len(recording))
-        if time_column == "t":
-            stamps = map(repr, recording.t[start:stop].tolist())
-        else:
-            stamps = map(str, exact[start:stop].tolist())
-        rows = (",".join(map(repr, values)) for values in floats[start:stop].tolist())
-        if movement is None:
-            lines = (f"{s},{r}\n" for s, r in zip(stamps, rows, strict=True))
-        else:
-            flags = ("1" if m else "0" for m in movement[start:stop].tolist())
-            lines = (f"{s},{r},{m}\n" for s, r, m in zip(stamps, rows, flags, strict=True))
-        f.writelines(lines)
+        clock = recording.t[start:stop] if time_column == "t" else exact[start:stop]
+        cells = [clock, floats[start:stop]]
+        if movement is not None:
+            cells.append(movement[start:stop])
+        f.write(numtext.rows(cells))
 
 
 # --------------------------------------------------------------------------------------------
@@ -458,56 +501,152 @@ def read_csv(path: str | os.PathLike[str]) -> Recording:
 def iter_csv(path: str | os.PathLike[str], samples: int = 65536) -> Iterator[Recording]:
     """The recording in consecutive chunks of up to `samples` rows, memory bounded by a chunk.
 
-    Times are seconds since the first stamp of the file (`meta["t0_ns"]` with `t_ns`). A file the
-    fast parser cannot take (a bad cell, a ragged row) is read whole by `read_csv` instead, whose
-    error names the line and column.
+    Times are seconds since the first stamp of the file (`meta["t0_ns"]` with `t_ns`). Rows are
+    cut from the bytes and parsed by pyarrow (multi-threaded, correctly rounded like `float`);
+    each chunk keeps its rows' text (`meta["csv_rows"]`) so an estimates file copies the input
+    cells verbatim. A file the fast parser cannot take (a bad or quoted cell, a ragged row, a
+    blank line) is read whole by `read_csv` instead, whose error names the line and column.
     """
     name = os.fspath(path)
     with open(path, newline="", encoding="utf-8-sig") as f:
         reader = csv.reader(f)
-        header, _, groups, kinds, wanted = _parse_header(name, reader)
-        if set(header) != set(kinds):
-            yield read_csv(path)  # unknown columns: the careful reader keeps their names
+        header, header_line, groups, kinds, wanted = _parse_header(name, reader)
+    if set(header) != set(kinds):
+        yield read_csv(path)  # unknown columns: the careful reader keeps their names
+        return
+    t0_ns = None
+    last = None
+    done = 0
+    for text, starts, ends, columns in _blocks(path, header, header_line, kinds, samples):
+        if columns is None:
+            # The careful reader names the line and column of a bad cell; a file it accepts
+            # (an empty optional cell is NaN by the layout) goes on from its rows.
+            yield from _rest_of(read_csv(path), done, samples)
             return
-        types = {"float": np.float64, "int": np.int64, "bool": np.int8}
-        dtype = np.dtype([(c, types[kinds[c][0]]) for c in header])
-        t0_ns = None
-        last = None
-        done = 0
-        while True:
+        clock = "t_ns" if "t_ns" in columns else "t"
+        if last is not None and not columns[clock][0] > last:
+            read_csv(path)
+            raise ValueError(f"{name}: time does not strictly increase across rows")
+        last = columns[clock][-1]
+        if _time_problem(columns) is not None:
+            read_csv(path)
+            raise ValueError(f"{name}: time does not strictly increase")
+        if "t_ns" in columns and t0_ns is None:
+            t0_ns = int(columns["t_ns"][0])
+        rec = _recording(name, header, groups, wanted, columns, t0_ns)
+        rec.meta["csv_rows"] = RowText(text, starts, ends, rec)
+        yield rec
+        done += starts.size
+
+
+class RowText:
+    """The text of a chunk's data rows: row i is `text[starts[i]:ends[i]]` (no line end), valid
+    for `recording` as it was read (the writer checks its arrays are still those)."""
+
+    def __init__(self, text: np.ndarray, starts: np.ndarray, ends: np.ndarray, recording) -> None:
+        self.text, self.starts, self.ends = text, starts, ends
+        self._arrays = _arrays(recording)
+
+    def holds(self, recording: Recording) -> bool:
+        """True if `recording`'s samples are still the ones these rows spell."""
+        mine = _arrays(recording)
+        return len(mine) == len(self._arrays) and all(
+            a is b for a, b in zip(mine, self._arrays, strict=True)
+        )
+
+
+def _arrays(rec: Recording) -> tuple:
+    return (rec.t, rec.gyr, rec.acc, rec.mag, rec.quat, rec.gyro_bias, rec.movement)
+
+
+_BLOCK_BYTES = 1 << 22
+
+
+def _blocks(path, header: list[str], header_line: int, kinds, samples: int):
+    """(text, row starts, row ends, columns) per `samples` data rows; columns None where pyarrow
+    refuses the rows (the caller falls back to the careful reader)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    types = {"float": pa.float64(), "int": pa.int64(), "bool": pa.int8()}
+    read_options = pacsv.ReadOptions(column_names=header, block_size=1 << 24)
+    parse_options = pacsv.ParseOptions(quote_char=False, newlines_in_values=False)
+    convert = pacsv.ConvertOptions(
+        column_types={c: types[kinds[c][0]] for c in header},
+        null_values=[""],
+        strings_can_be_null=False,
+        quoted_strings_can_be_null=False,
+    )
+    with open(path, "rb") as f:
+        for _ in range(header_line):
+            f.readline()
+        tail = b""
+        eof = False
+        while not (eof and not tail):
+            parts = [tail]
+            count = tail.count(b"\n")
+            while count < samples and not eof:
+                more = f.read(_BLOCK_BYTES)
+                eof = not more
+                parts.append(more)
+                count += more.count(b"\n")
+            data = b"".join(parts)
+            buf = np.frombuffer(data, dtype=np.uint8)
+            newlines = np.flatnonzero(buf == 10)
+            if newlines.size > samples:
+                cut = int(newlines[samples - 1]) + 1
+                newlines = newlines[:samples]
+            elif eof:
+                cut = len(data)
+            else:
+                cut = int(newlines[-1]) + 1 if newlines.size else 0
+            block, tail = data[:cut], data[cut:]
+            if not block:
+                continue
+            text = buf[:cut]
+            starts = np.concatenate([[0], newlines + 1]).astype(np.int64)
+            ends = np.append(newlines, cut).astype(np.int64)
+            if starts[-1] == cut:  # the block ends in a newline: no row after it
+                starts, ends = starts[:-1], ends[:-1]
+            # A row ends before its newline, and before a carriage return (CRLF files).
+            cr = (ends > starts) & (text[np.maximum(ends - 1, 0)] == 13)
+            ends = ends - cr
             try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    table = np.loadtxt(
-                        f, delimiter=",", dtype=dtype, comments=None, ndmin=1, max_rows=samples
+                table = pacsv.read_csv(
+                    pa.py_buffer(block),
+                    read_options=read_options,
+                    parse_options=parse_options,
+                    convert_options=convert,
+                )
+            except pa.ArrowInvalid:
+                yield text, starts, ends, None
+                return
+            if table.num_rows != starts.size:  # a blank line: the careful reader skips it
+                yield text, starts, ends, None
+                return
+            columns = {}
+            for c in header:
+                column = table.column(c)
+                optional = kinds[c][1]
+                if column.null_count and not optional:
+                    yield text, starts, ends, None
+                    return
+                if kinds[c][0] == "float":
+                    values = column.to_numpy(zero_copy_only=False)
+                    if column.null_count:
+                        values = np.where(np.asarray(column.is_null()), np.nan, values)
+                    columns[c] = np.ascontiguousarray(values, dtype=np.float64)
+                else:
+                    columns[c] = np.ascontiguousarray(
+                        column.to_numpy(), dtype=_NP_TYPES[kinds[c][0]]
                     )
-            except (ValueError, OverflowError):
-                # The careful reader names the line and column of a bad cell; a file it accepts
-                # (an empty optional cell is NaN by the layout) goes on from its rows.
-                yield from _rest_of(read_csv(path), done, samples)
-                return
-            if table.size == 0:
-                return
-            columns = {c: np.ascontiguousarray(table[c]) for c in header}
             if _MOVEMENT in columns:
                 flags = columns[_MOVEMENT]
                 if not np.all((flags == 0) | (flags == 1)):
-                    read_csv(path)  # names the line
+                    yield text, starts, ends, None
+                    return
                 columns[_MOVEMENT] = flags.astype(bool)
-            clock = "t_ns" if "t_ns" in columns else "t"
-            if last is not None and not columns[clock][0] > last:
-                read_csv(path)
-                raise ValueError(f"{name}: time does not strictly increase across rows")
-            last = columns[clock][-1]
-            if _time_problem(columns) is not None:
-                read_csv(path)
-                raise ValueError(f"{name}: time does not strictly increase")
-            if "t_ns" in columns and t0_ns is None:
-                t0_ns = int(columns["t_ns"][0])
-            yield _recording(name, header, groups, wanted, columns, t0_ns)
-            done += table.size
-            if table.size < samples:
-                return
+            yield text, starts, ends, columns
 
 
 def _rest_of(rec: Recording, start: int, samples: int) -> Iterator[Recording]:

@@ -1,0 +1,277 @@
+"""CSV rows written by one compiled pass: floats as short decimals that read back bit for bit.
+
+Python's `repr` round-trips every float64 but costs ~150 ns a cell; an estimates file has ~20
+cells a sample, so an hour at 1 kHz took most of a minute. Here a whole chunk of rows is written
+into one byte buffer by numba, without the GIL (so it overlaps the filter):
+
+- a float is written with 15 significant digits when those read back to the same float64 (most
+  "round" values: 0.1, 1.5, 1e-05), else with 17, which always do; trailing zeros are dropped,
+  positional for 1e-4 <= |x| < 1e16 and `d.ddde-XX` otherwise, like `repr`. The digits come from
+  x * 10^k computed exactly as a double-double (Dekker's product), so the decimal is the nearest
+  one; the 15-digit check is one correctly rounded IEEE division of exact operands. The text may
+  differ from `repr` (which finds the shortest of all), the value never does. `nan`, `inf`,
+  `-inf`, `0.0`, `-0.0` as `repr` writes them; a magnitude outside [1e-30, 1e14) (no IMU sample
+  or estimate has one) makes the kernel report it, and the caller falls back to `repr`.
+- an int64 as its decimal digits;
+- a row may start with bytes copied verbatim (the input row of a CSV log).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_POW10 = np.array([10.0**i for i in range(23)])  # exact in float64 up to 1e22
+_PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), dtype=np.uint8).copy()
+_SPLIT = 134217729.0  # 2^27 + 1, Dekker's splitter
+FLOAT_WIDTH = 24  # "-1.2345678901234567e-30" and a comma, the most a float cell takes
+INT_WIDTH = 21
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _two_product(a, b):
+    """(p, e) with p + e == a * b exactly (no FMA needed)."""
+    p = a * b
+    c = _SPLIT * a
+    ah = c - (c - a)
+    al = a - ah
+    c = _SPLIT * b
+    bh = c - (c - b)
+    bl = b - bh
+    e = ((ah * bh - p) + ah * bl + al * bh) + al * bl
+    return p, e
+
+
+@njit(cache=True, nogil=True)
+def _scaled(a, k, pow10):
+    """round(a * 10^k) as int64, from a double-double product (k >= 0)."""
+    hi = a
+    lo = 0.0
+    while k > 0:
+        step = min(k, 22)
+        p = pow10[step]
+        h, e = _two_product(hi, p)
+        e += lo * p
+        hi = h + e  # renormalise (Fast2Sum, |h| >= |e|)
+        lo = e - (hi - h)
+        k -= step
+    f = math.floor(hi)
+    frac = (hi - f) + lo
+    return np.int64(f) + np.int64(math.floor(frac + 0.5))
+
+
+@njit(cache=True, nogil=True)
+def _digits(a, n, pow10):
+    """(D, e10): a ~ D * 10^(e10 - n + 1) with D of exactly n digits, the nearest such."""
+    e10 = math.floor(math.log10(a))
+    lower = np.int64(100000000000000) if n == 15 else np.int64(10000000000000000)
+    upper = lower * 10
+    for _ in range(3):  # log10 may be one off next to a power of ten
+        d = _scaled(a, n - 1 - e10, pow10)
+        if d >= upper:
+            e10 += 1
+        elif d < lower:
+            e10 -= 1
+        else:
+            return d, e10
+    return d, e10
+
+
+@njit(cache=True, nogil=True)
+def _put_int(out, pos, v):
+    if v < 0:
+        out[pos] = 45  # '-'
+        pos += 1
+        if v == np.iinfo(np.int64).min:
+            text = "9223372036854775808"
+            for i in range(len(text)):
+                out[pos + i] = ord(text[i])
+            return pos + len(text)
+        v = -v
+    n = 1
+    w = v
+    while w >= 10:
+        w //= 10
+        n += 1
+    for i in range(n - 1, -1, -1):
+        out[pos + i] = 48 + v % 10
+        v //= 10
+    return pos + n
+
+
+@njit(cache=True, nogil=True)
+def _put_float(out, pos, x, pow10, digits):
+    """Write x at out[pos:]; the new position, or -1 if x is outside the supported range."""
+    if x != x:
+        out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110  # nan
+        return pos + 3
+    if x < 0 or (x == 0 and math.copysign(1.0, x) < 0):
+        out[pos] = 45
+        pos += 1
+        x = -x
+    if x == math.inf:
+        out[pos], out[pos + 1], out[pos + 2] = 105, 110, 102  # inf
+        return pos + 3
+    if x == 0:
+        out[pos], out[pos + 1], out[pos + 2] = 48, 46, 48  # 0.0
+        return pos + 3
+    if x < 1e-30 or x >= 1e14:
+        return -1
+    if x == math.floor(x):  # a whole number (a flag, a count): its digits and ".0"
+        pos = _put_int(out, pos, np.int64(x))
+        out[pos], out[pos + 1] = 46, 48
+        return pos + 2
+    d, e10 = _digits(x, 17, pow10)
+    n = 17
+    k = 14 - e10
+    if 0 <= k <= 22:  # 15 digits (rounded from the 17) when they read back the same
+        d15 = (d + 50) // 100
+        e15 = e10
+        if d15 == 1000000000000000:
+            d15 = 100000000000000
+            e15 += 1
+        if np.float64(d15) / pow10[14 - e15] == x:
+            d, e10, n = d15, e15, 15
+    u = np.uint64(d)
+    ten = np.uint64(10)
+    q = u // ten
+    while n > 1 and u == q * ten:  # drop trailing zeros
+        u = q
+        q = u // ten
+        n -= 1
+    i = n - 1
+    hundred = np.uint64(100)
+    while i > 0:  # two digits a division
+        q = u // hundred
+        r = u - q * hundred
+        digits[i] = _PAIRS[2 * r + 1]
+        digits[i - 1] = _PAIRS[2 * r]
+        u = q
+        i -= 2
+    if i == 0:
+        digits[0] = np.uint8(48 + u)
+    if -4 <= e10 < 16:
+        if e10 >= 0:
+            for i in range(e10 + 1):
+                out[pos] = digits[i] if i < n else 48
+                pos += 1
+            out[pos] = 46
+            pos += 1
+            if n > e10 + 1:
+                for i in range(e10 + 1, n):
+                    out[pos] = digits[i]
+                    pos += 1
+            else:
+                out[pos] = 48
+                pos += 1
+        else:
+            out[pos], out[pos + 1] = 48, 46  # 0.
+            pos += 2
+            for _ in range(-e10 - 1):
+                out[pos] = 48
+                pos += 1
+            for i in range(n):
+                out[pos] = digits[i]
+                pos += 1
+        return pos
+    out[pos] = digits[0]
+    pos += 1
+    if n > 1:
+        out[pos] = 46
+        pos += 1
+        for i in range(1, n):
+            out[pos] = digits[i]
+            pos += 1
+    out[pos] = 101  # e
+    out[pos + 1] = 45 if e10 < 0 else 43
+    pos += 2
+    e = -e10 if e10 < 0 else e10
+    if e < 10:
+        out[pos] = 48
+        pos += 1
+    return _put_int(out, pos, e)
+
+
+@njit(cache=True, nogil=True)
+def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
+    """Rows `prefix[starts[i]:ends[i]]` (if any), then the cells in `order` (k >= 0: floats[i, k],
+    k < 0: ints[i, -1 - k]), comma separated, each row ending in a newline. Returns the bytes
+    used, or -1 - i for row i holding a float outside the supported range."""
+    pos = 0
+    digits = np.empty(17, dtype=np.uint8)
+    for i in range(floats.shape[0]):
+        first = True
+        if starts.shape[0]:
+            for j in range(starts[i], ends[i]):
+                out[pos] = prefix[j]
+                pos += 1
+            first = False
+        for k in order:
+            if not first:
+                out[pos] = 44
+                pos += 1
+            first = False
+            if k >= 0:
+                pos = _put_float(out, pos, floats[i, k], pow10, digits)
+                if pos < 0:
+                    return -1 - i
+            else:
+                pos = _put_int(out, pos, ints[i, -1 - k])
+        out[pos] = 10
+        pos += 1
+    return pos
+
+
+def rows(
+    cells: list[np.ndarray],
+    prefix: np.ndarray | None = None,
+    starts: np.ndarray | None = None,
+    ends: np.ndarray | None = None,
+) -> bytes:
+    """CSV text of N rows: `prefix[starts[i]:ends[i]]` verbatim (uint8 bytes, optional), then the
+    cells, from `cells`: (N,) or (N, k) arrays, float ones as floats, integer or bool ones as
+    ints, in that order."""
+    cells = [np.asarray(c) for c in cells]
+    cells = [c[:, None] if c.ndim == 1 else c for c in cells]
+    n = cells[0].shape[0] if cells else len(starts)
+    float_parts, int_parts, order = [], [], []
+    nf = ni = 0
+    for c in cells:
+        if c.dtype.kind in "iub":
+            int_parts.append(c.astype(np.int64))
+            order += [-1 - (ni + j) for j in range(c.shape[1])]
+            ni += c.shape[1]
+        else:
+            float_parts.append(c.astype(np.float64))
+            order += list(range(nf, nf + c.shape[1]))
+            nf += c.shape[1]
+    floats = np.hstack(float_parts) if float_parts else np.zeros((n, 0))
+    ints = np.hstack(int_parts) if int_parts else np.zeros((n, 0), np.int64)
+    order = np.asarray(order, dtype=np.int64)
+    if prefix is None:
+        prefix = np.zeros(0, np.uint8)
+        starts = ends = np.zeros(0, np.int64)
+        verbatim = 0
+    else:
+        starts = np.asarray(starts, np.int64)
+        ends = np.asarray(ends, np.int64)
+        verbatim = int((ends - starts).sum())
+    size = verbatim + n * (FLOAT_WIDTH * nf + INT_WIDTH * ni + 1)
+    out = np.empty(size, dtype=np.uint8)
+    used = _write_rows(out, prefix, starts, ends, floats, ints, order, _POW10)
+    if used >= 0:
+        return out[:used].tobytes()
+    return _rows_slow(floats, ints, order, prefix, starts, ends)
+
+
+def _rows_slow(floats, ints, order, prefix, starts, ends) -> bytes:
+    """`rows` with `repr` for every float: for a chunk holding a value the kernel does not take."""
+    lines = []
+    for i in range(floats.shape[0]):
+        cells = [] if not starts.shape[0] else [prefix[starts[i] : ends[i]].tobytes().decode()]
+        f, n = floats[i].tolist(), ints[i].tolist()
+        cells += [repr(f[k]) if k >= 0 else str(n[-1 - k]) for k in order.tolist()]
+        lines.append(",".join(cells) + "\n")
+    return "".join(lines).encode()

@@ -1,0 +1,154 @@
+"""The fast paths of replay: compiled CSV text, verbatim CSV rows, and the streamed estimates files.
+
+Oracles: Python's own `float` for the text, the input file's bytes for the verbatim copy, the
+careful reader (`read_csv`) and the sequential filter for the estimates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from estimator import OrientationFilter
+from replay import formats, runner, synthetic
+from replay.formats import numtext
+from replay.formats.csv import read_csv
+
+
+def _cells(text: bytes) -> list[str]:
+    return text.decode().replace("\n", ",").split(",")[:-1]
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return bool(np.all((a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))))
+
+
+def test_floats_read_back_bit_for_bit_at_every_magnitude():
+    rng = np.random.default_rng(7)
+    n = 50_000
+    values = np.concatenate(
+        [
+            rng.standard_normal(n),
+            rng.uniform(-1, 1, n),
+            10.0 ** rng.uniform(-30, 14, n) * rng.choice([-1.0, 1.0], n),
+            np.round(rng.standard_normal(n), 4),
+            np.arange(n) * 0.001,
+            [
+                0.0,
+                -0.0,
+                np.nan,
+                np.inf,
+                -np.inf,
+                0.1,
+                0.30000000000000004,
+                1e-5,
+                9.999999999999999e-5,
+            ],
+            [5e-324, 1e-300, 1e300, 1e14, -2.5e15, 1e-31],  # outside the kernel's range: repr
+        ]
+    )
+    text = numtext.rows([values])
+    back = np.array([float(c) for c in _cells(text)])
+    assert _same_bits(back, values)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=1, max_size=20))
+def test_any_float_reads_back_exactly(values):
+    values = np.array(values, dtype=np.float64)
+    back = np.array([float(c) for c in _cells(numtext.rows([values[:, None]]))])
+    assert _same_bits(back, values)
+
+
+def test_round_values_are_short_like_repr():
+    values = np.array([0.1, 1.5, 2.0, 1e-5, 0.0001, 123456.75, -0.25, 3.0e-8])
+    assert _cells(numtext.rows([values])) == [repr(float(v)) for v in values]
+
+
+def test_ints_bools_and_verbatim_prefixes_in_order():
+    prefix = np.frombuffer(b"a,b\nc,d\n", np.uint8)
+    text = numtext.rows(
+        [np.array([1.5, -2.0]), np.array([-(2**63), 2**63 - 1]), np.array([True, False])],
+        prefix=prefix,
+        starts=np.array([0, 4]),
+        ends=np.array([3, 7]),
+    )
+    assert text == b"a,b,1.5,-9223372036854775808,1\nc,d,-2.0,9223372036854775807,0\n"
+
+
+def _csv_log(tmp_path, seconds=20, **kwargs):
+    rec = synthetic.generate("slow-rotation", seed=5, duration_s=seconds, **kwargs)
+    path = tmp_path / "log.csv"
+    formats.write(path, rec)
+    return rec, path
+
+
+def _sequential_estimate(rec):
+    return OrientationFilter().update(rec.t, rec.gyr, rec.acc, rec.mag)
+
+
+def test_estimates_csv_copies_the_input_rows_verbatim(tmp_path, monkeypatch):
+    rec, log = _csv_log(tmp_path)
+    # Text the writer would never produce: padded digits, CRLF line ends, another column order.
+    lines = log.read_text().splitlines()
+    header = lines[0].split(",")
+    order = [header.index(c) for c in reversed(header)]
+    rows = [",".join(line.split(",")[k] for k in order) for line in lines[1:]]
+    rows = [r.replace("9.80665", "9.806650") for r in rows]
+    log.write_bytes(("\r\n".join([",".join(reversed(header)), *rows]) + "\r\n").encode())
+    monkeypatch.setattr(runner, "CHUNK", 3000)  # several chunks
+    out = tmp_path / "out.csv"
+    runner.replay_log(str(log), output=str(out), progress=False)
+    written = out.read_text().splitlines()
+    n_in = len(header)
+    truth = {"q_w", "q_x", "q_y", "q_z", "bias_x", "bias_y", "bias_z"}
+    expected = ["true_" + c if c in truth else c for c in reversed(header)]
+    assert written[0].split(",")[:n_in] == expected
+    assert [",".join(w.split(",")[:n_in]) for w in written[1:]] == rows  # the input, to the byte
+    est = _sequential_estimate(read_csv(log))
+    back = read_csv(out)  # the estimates file reads back: truth from true_*, estimate in q_*
+    np.testing.assert_array_equal(back.quat, rec.quat)
+    cells = np.array([w.split(",") for w in written[1:]])
+    names = written[0].split(",")
+    for k, c in enumerate(("q_w", "q_x", "q_y", "q_z")):
+        assert _same_bits(cells[:, names.index(c)].astype(np.float64), est.quat[:, k])
+    assert _same_bits(cells[:, names.index("std_z")].astype(np.float64), est.attitude_std[:, 2])
+    assert _same_bits(cells[:, names.index("flags")].astype(np.float64), est.flags)
+
+
+def test_a_chunk_the_fast_parser_refuses_keeps_the_columns(tmp_path, monkeypatch):
+    rec, log = _csv_log(tmp_path, seconds=10)
+    lines = log.read_text().splitlines()
+    lines.insert(7000, "")  # a blank line in the third chunk: read again by the careful reader
+    log.write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(runner, "CHUNK", 3000)
+    out = tmp_path / "out.csv"
+    runner.replay_log(str(log), output=str(out), progress=False)
+    back = read_csv(out)
+    assert len(back) == len(rec)
+    np.testing.assert_array_equal(back.gyr, rec.gyr)
+    np.testing.assert_array_equal(back.t, rec.t)
+    est = _sequential_estimate(rec)
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    names = out.read_text().splitlines()[0].split(",")
+    assert _same_bits(data[:, names.index("q_x")], est.quat[:, 1])
+
+
+@pytest.mark.parametrize("calibrated", [False, True])
+def test_calibrated_samples_are_written_not_the_input_text(tmp_path, calibrated):
+    rec, log = _csv_log(tmp_path, seconds=5)
+    out = tmp_path / "out.csv"
+
+    def twice(chunk):
+        from dataclasses import replace
+
+        return replace(chunk, gyr=chunk.gyr * 2.0)
+
+    runner.replay_log(
+        str(log), output=str(out), calibrate=twice if calibrated else None, progress=False
+    )
+    back = read_csv(out)
+    np.testing.assert_array_equal(back.gyr, rec.gyr * (2.0 if calibrated else 1.0))
