@@ -20,10 +20,10 @@ import time
 from pathlib import Path
 
 # Run as a script, this file's folder comes first on sys.path and its name would shadow the
-# `replay` package: drop the folder so the package is found.
-sys.path[:] = [
-    p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(os.path.abspath(__file__))
-]
+# `replay` package: drop the folder, and put the checkout it is in first, so the code measured is
+# this checkout's (not whichever copy of the package happens to be installed).
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [os.path.dirname(_HERE)] + [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
 
 import numpy as np
 from rich.console import Console

@@ -178,13 +178,16 @@ def replay_log(
     calibrate=None,
     params: dict[str, float] | None = None,
     progress: bool = True,
+    threads: bool = True,
 ) -> LogReplay:
     """Replay the log at `path`, streaming (the smoother, `offline`, needs the whole log in memory).
 
     `calibrate(recording) -> recording` is applied to every chunk first; `output` (.csv or .mcap)
-    receives the samples and estimates chunk by chunk.
+    receives the samples and estimates chunk by chunk. With `threads`, reading (and checking) runs
+    a chunk or two ahead of the filter and writing a chunk or two behind it, each in a thread
+    (`replay.pipeline`); the results and the output are the same as without.
     """
-    from replay import checks, formats
+    from replay import formats, pipeline
 
     params = params or {}
     start = time.perf_counter()
@@ -214,21 +217,27 @@ def replay_log(
         raise ValueError(
             f"{output}: the output would overwrite the log being replayed; choose another -o"
         )
-    writer = formats.open_writer(output) if output else None
     columns = (
         TextColumn("[bold]replay"),
         TextColumn("{task.completed:,} samples"),
         TimeElapsedColumn(),
     )
+    reader = writer = None
     try:
         with (
             Progress(*columns, disable=not progress, transient=True) as bar,
             warnings.catch_warnings(record=True) as caught,
         ):
             warnings.simplefilter("always")  # a reader's warning (a cut-off file) becomes a note
+            writer = formats.open_writer(output) if output else None
+            checked = _checked(chunks, path)
+            if threads and not offline:
+                # Read and check ahead, write behind, each in its own thread (replay.pipeline).
+                reader = checked = pipeline.Prefetch(checked)
+                writer = writer and pipeline.BackgroundWriter(writer)
             task = bar.add_task("replay", total=None)
-            for chunk in chunks:
-                notes += checks.check(chunk, path, first_sample=n, previous_t=t_last)
+            for chunk, chunk_notes in checked:
+                notes += chunk_notes
                 if calibrate is not None:
                     chunk = calibrate(chunk)
                 mag = chunk.mag if use_mag else None
@@ -254,8 +263,12 @@ def replay_log(
                 skipped += int(est.skipped.sum())
                 bar.update(task, completed=n)
     finally:
-        if writer is not None:
-            writer.close()
+        try:
+            if reader is not None:
+                reader.close()
+        finally:
+            if writer is not None:
+                writer.close()
     notes += [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
     if est is None:
         raise ValueError(f"{path}: no samples")
@@ -273,6 +286,18 @@ def replay_log(
         notes=sorted(set(notes)),
         trace=Trace.join(traces),
     )
+
+
+def _checked(chunks, path: str):
+    """(chunk, notes) for each chunk, checked against the one before (`replay.checks`)."""
+    from replay import checks
+
+    first = 0
+    previous = None
+    for chunk in chunks:
+        yield chunk, checks.check(chunk, path, first_sample=first, previous_t=previous)
+        first += len(chunk)
+        previous = chunk.t[-1]
 
 
 def _scored(errors: dict[str, float], heading_free: bool) -> dict[str, float]:

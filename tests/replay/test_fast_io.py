@@ -99,7 +99,7 @@ def test_estimates_csv_copies_the_input_rows_verbatim(tmp_path, monkeypatch):
     rows = [",".join(line.split(",")[k] for k in order) for line in lines[1:]]
     rows = [r.replace("9.80665", "9.806650") for r in rows]
     log.write_bytes(("\r\n".join([",".join(reversed(header)), *rows]) + "\r\n").encode())
-    monkeypatch.setattr(runner, "CHUNK", 3000)  # several chunks
+    monkeypatch.setattr(runner, "CHUNK", 700)  # several chunks
     out = tmp_path / "out.csv"
     runner.replay_log(str(log), output=str(out), progress=False)
     written = out.read_text().splitlines()
@@ -122,9 +122,9 @@ def test_estimates_csv_copies_the_input_rows_verbatim(tmp_path, monkeypatch):
 def test_a_chunk_the_fast_parser_refuses_keeps_the_columns(tmp_path, monkeypatch):
     rec, log = _csv_log(tmp_path, seconds=10)
     lines = log.read_text().splitlines()
-    lines.insert(7000, "")  # a blank line in the third chunk: read again by the careful reader
+    lines.insert(1300, "")  # a blank line in the third chunk: read again by the careful reader
     log.write_text("\n".join(lines) + "\n")
-    monkeypatch.setattr(runner, "CHUNK", 3000)
+    monkeypatch.setattr(runner, "CHUNK", 500)
     out = tmp_path / "out.csv"
     runner.replay_log(str(log), output=str(out), progress=False)
     back = read_csv(out)
@@ -152,3 +152,69 @@ def test_calibrated_samples_are_written_not_the_input_text(tmp_path, calibrated)
     )
     back = read_csv(out)
     np.testing.assert_array_equal(back.gyr, rec.gyr * (2.0 if calibrated else 1.0))
+
+
+def _mcap_log(tmp_path, seconds=20):
+    rec = synthetic.generate("slow-rotation", seed=6, duration_s=seconds)
+    path = tmp_path / "log.mcap"
+    formats.write(path, rec)
+    return rec, path
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
+def test_threaded_replay_writes_the_same_bytes_as_the_sequential_one(tmp_path, monkeypatch, suffix):
+    rec, log = (_csv_log if suffix == ".csv" else _mcap_log)(tmp_path)
+    monkeypatch.setattr(runner, "CHUNK", 2500)
+    outs = {}
+    for threads in (False, True):
+        out = tmp_path / f"out-{threads}{suffix}"
+        result = runner.replay_log(str(log), output=str(out), threads=threads, progress=False)
+        outs[threads] = (out.read_bytes(), result)
+    assert outs[True][0] == outs[False][0]
+    a, b = outs[True][1], outs[False][1]
+    assert a.samples == b.samples == len(rec)
+    assert a.errors_deg == b.errors_deg and a.notes == b.notes
+    np.testing.assert_array_equal(a.trace.quat, b.trace.quat)
+    np.testing.assert_array_equal(a.final_bias, b.final_bias)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
+@pytest.mark.parametrize("threads", [False, True])
+def test_a_failure_mid_way_leaves_every_chunk_before_it_readable(
+    tmp_path, monkeypatch, suffix, threads
+):
+    rec, log = (_csv_log if suffix == ".csv" else _mcap_log)(tmp_path)
+    out = tmp_path / f"out{suffix}"
+    seen = []
+
+    def dies_on_the_fourth_chunk(chunk):
+        seen.append(len(chunk))
+        if len(seen) == 4:
+            raise RuntimeError("boom")
+        return chunk
+
+    monkeypatch.setattr(runner, "CHUNK", len(rec) // 6)
+    with pytest.raises(RuntimeError, match="boom"):
+        runner.replay_log(
+            str(log), output=str(out), calibrate=dies_on_the_fourth_chunk,
+            threads=threads, progress=False,
+        )  # fmt: skip
+    back = formats.read(out)
+    done = 3 * (len(rec) // 6)
+    assert len(back) == done  # the three chunks before the failure, whole
+    np.testing.assert_array_equal(back.gyr, rec.gyr[:done])
+
+
+def test_a_reader_error_reaches_the_caller_after_the_chunks_before_it(tmp_path, monkeypatch):
+    rec, log = _csv_log(tmp_path, seconds=10)
+    lines = log.read_text().splitlines()
+    cells = lines[1301].split(",")
+    cells[1] = "oops"
+    lines[1301] = ",".join(cells)
+    log.write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(runner, "CHUNK", 500)
+    out = tmp_path / "out.csv"
+    with pytest.raises(ValueError, match=r"log\.csv, line 1302, column gyr_x: 'oops' is not a"):
+        runner.replay_log(str(log), output=str(out), progress=False)
+    back = read_csv(out)  # the two chunks before the bad one, whole
+    np.testing.assert_array_equal(back.gyr, rec.gyr[:1000])
