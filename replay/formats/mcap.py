@@ -59,9 +59,13 @@ class McapWriter:
     after the last flush.
     """
 
-    def __init__(self, path: str | os.PathLike[str], chunk_bytes: int = 1 << 20) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], chunk_bytes: int = 1 << 20, compression: str = "zstd"
+    ) -> None:
         self.path = os.fspath(path)
-        self._writer = mcap_bulk.BulkWriter(self.path, "ros2", "orient-imu", chunk_bytes)
+        self._writer = mcap_bulk.BulkWriter(
+            self.path, "ros2", "orient-imu", chunk_bytes, compression=compression
+        )
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._layouts = {
@@ -85,8 +89,7 @@ class McapWriter:
         return self._channels[topic]
 
     def _put(self, topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray]) -> None:
-        rows = self._layouts[topic].encode(t_ns, values)
-        self._writer.add_messages(self._channel(topic), t_ns, rows)
+        self._writer.add_encoded(self._channel(topic), t_ns, self._layouts[topic], values)
 
     def write_raw(self, t_ns, gyr, acc, mag=None, truth_quat=None) -> None:
         """Raw samples: t_ns (N,) int64, gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT."""

@@ -11,6 +11,7 @@ the tests. Message index records are not written (they are optional; readers use
 from __future__ import annotations
 
 import os
+import struct
 import zlib
 
 import numpy as np
@@ -33,6 +34,32 @@ MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_HEAD = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log, publish
 
 
+COMPRESSIONS = ("zstd", "lz4", "")
+
+
+def _compress(compression: str, data: np.ndarray) -> bytes:
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdCompressor(level=1).compress(data)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.compress(data)
+    return data.tobytes()
+
+
+def crc32(data, value: int = 0) -> int:
+    """zlib's CRC-32 of `data`; ISA-L's (the same value, ~10x faster) when python-isal is there."""
+    return _crc32(data, value)
+
+
+try:
+    from isal.isal_zlib import crc32 as _crc32
+except ImportError:  # pragma: no cover - isal is a dependency; zlib is the same function
+    _crc32 = zlib.crc32
+
+
 def _records(*items) -> bytes:
     builder = RecordBuilder()
     for item in items:
@@ -44,8 +71,18 @@ class BulkWriter:
     """Writes an MCAP file from batches of same-size messages; chunks of about `chunk_bytes`."""
 
     def __init__(
-        self, path: str | os.PathLike[str], profile: str, library: str, chunk_bytes: int = 1 << 20
+        self,
+        path: str | os.PathLike[str],
+        profile: str,
+        library: str,
+        chunk_bytes: int = 1 << 20,
+        compression: str = "zstd",
     ):
+        if compression not in COMPRESSIONS:
+            raise ValueError(
+                f"MCAP chunk compression must be one of {COMPRESSIONS}, got {compression!r}"
+            )
+        self._compression = compression
         self._file = open(path, "wb")  # closed in finish()
         self._file.write(MAGIC + _records(Header(profile=profile, library=library)))
         self._chunk_bytes = chunk_bytes
@@ -78,29 +115,51 @@ class BulkWriter:
 
     def add_messages(self, channel_id: int, log_time: np.ndarray, payloads: np.ndarray) -> None:
         """`payloads` (N, L) uint8 messages of one channel stamped `log_time` (N,) int64 ns."""
-        n, size = payloads.shape
+        size = payloads.shape[1]
+
+        def fill(buf, start, stride, lo, hi):
+            rows = np.ndarray(
+                (hi - lo, size), np.uint8, buffer=buf, offset=start, strides=(stride, 1)
+            )
+            rows[:] = payloads[lo:hi]
+
+        self._add(channel_id, np.asarray(log_time, dtype=np.int64), size, fill)
+
+    def add_encoded(self, channel_id: int, log_time: np.ndarray, layout, values: dict) -> None:
+        """Messages encoded by `layout` (a `ros_cdr.Layout`) from `values` straight into the
+        chunk's records: the same bytes as `add_messages(layout.encode(...))`, one copy fewer."""
+        log_time = np.asarray(log_time, dtype=np.int64)
+
+        def fill(buf, start, stride, lo, hi):
+            part = {k: v if np.ndim(v) < 2 else v[lo:hi] for k, v in values.items()}
+            layout.encode_into(buf, start, stride, log_time[lo:hi], part)
+
+        self._add(channel_id, log_time, layout.size, fill)
+
+    def _add(self, channel_id: int, log_time: np.ndarray, size: int, fill) -> None:
+        n = log_time.shape[0]
         if n == 0:
             return
-        rows_per_chunk = max(1, self._chunk_bytes // (_MESSAGE_HEAD + size))
+        record = _MESSAGE_HEAD + size
+        rows_per_chunk = max(1, self._chunk_bytes // record)
         for start in range(0, n, rows_per_chunk):
             stop = min(start + rows_per_chunk, n)
-            self._pending.append(
-                self._message_records(channel_id, log_time[start:stop], payloads[start:stop])
-            )
-            self._pending_bytes += (stop - start) * (_MESSAGE_HEAD + size)
+            buf = self._message_records(channel_id, log_time[start:stop], size)
+            fill(buf, _MESSAGE_HEAD, record, start, stop)
+            self._pending.append(buf)
+            self._pending_bytes += buf.size
             self._pending_times[0] = min(self._pending_times[0], int(log_time[start:stop].min()))
             self._pending_times[1] = max(self._pending_times[1], int(log_time[start:stop].max()))
             if self._pending_bytes >= self._chunk_bytes:
                 self.flush_chunk()
         self._counts[channel_id] += n
 
-    def _message_records(
-        self, channel_id: int, log_time: np.ndarray, payloads: np.ndarray
-    ) -> bytes:
-        n, size = payloads.shape
+    def _message_records(self, channel_id: int, log_time: np.ndarray, size: int) -> np.ndarray:
+        """Message records with their heads filled, as flat uint8; the data is the caller's."""
+        n = log_time.shape[0]
         record = np.dtype(
             [("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
-             ("log_time", "<u8"), ("publish_time", "<u8"), ("data", "u1", (size,))]
+             ("log_time", "<u8"), ("publish_time", "<u8"), ("data", f"V{size}")]
         )  # fmt: skip
         out = np.empty(n, dtype=record)
         out["op"] = int(Opcode.MESSAGE)
@@ -111,35 +170,45 @@ class BulkWriter:
         self._sequence[channel_id] = seq + n
         out["log_time"] = log_time
         out["publish_time"] = log_time
-        out["data"] = payloads
-        return out.tobytes()
+        return out.view(np.uint8).reshape(-1)
 
     def flush_chunk(self) -> None:
         """Write what is pending as one compressed chunk (a reader can stop after any chunk)."""
         if not self._pending:
             return
-        import zstandard
-
-        data = b"".join(self._pending)
-        compressed = zstandard.ZstdCompressor(level=1).compress(data)
+        data = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
+        compressed = _compress(self._compression, data)
         start, end = self._pending_times
         chunk = Chunk(
-            compression="zstd", data=compressed, message_start_time=start, message_end_time=end,
-            uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data),
+            compression=self._compression, data=compressed, message_start_time=start,
+            message_end_time=end, uncompressed_crc=crc32(data), uncompressed_size=data.size,
         )  # fmt: skip
         offset = self._file.tell()
-        encoded = _records(chunk)
-        self._file.write(encoded)
+        length = self._write_chunk(chunk)
         self._chunk_indexes.append(
             ChunkIndex(
                 message_start_time=start, message_end_time=end, chunk_start_offset=offset,
-                chunk_length=len(encoded), message_index_offsets={}, message_index_length=0,
-                compression="zstd", compressed_size=len(compressed), uncompressed_size=len(data),
+                chunk_length=length, message_index_offsets={}, message_index_length=0,
+                compression=self._compression, compressed_size=len(compressed),
+                uncompressed_size=data.size,
             )
         )  # fmt: skip
         self._times = [min(self._times[0], start), max(self._times[1], end)]
         self._pending, self._pending_bytes = [], 0
         self._pending_times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
+
+    def _write_chunk(self, chunk: Chunk) -> int:
+        """The Chunk record, as `Chunk.write` lays it out, without copying the data; its length."""
+        name = chunk.compression.encode()
+        body = 8 + 8 + 8 + 4 + 4 + len(name) + 8 + len(chunk.data)
+        head = struct.pack(
+            f"<BQQQQII{len(name)}sQ", int(Opcode.CHUNK), body, chunk.message_start_time,
+            chunk.message_end_time, chunk.uncompressed_size, chunk.uncompressed_crc, len(name),
+            name, len(chunk.data),
+        )  # fmt: skip
+        self._file.write(head)
+        self._file.write(chunk.data)
+        return len(head) + len(chunk.data)
 
     def sync(self) -> None:
         """Finish the pending chunk and push the file to the disk."""

@@ -79,6 +79,40 @@ def _digits(a, n, pow10):
     return d, e10
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _div100(x):
+    """x // 100 for 0 <= x < 2^32 (uint64), by a multiply and a shift: no division instruction."""
+    return (x * np.uint64(1374389535)) >> np.uint64(37)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _pairs(x, digits, end, count):
+    """The last `count` (even) digits of x (< 2^32, uint64) into digits[end - count:end]; x // 10^count."""
+    for j in range(count // 2):
+        q = _div100(x)
+        r = x - q * np.uint64(100)
+        digits[end - 2 * j - 1] = _PAIRS[2 * r + 1]
+        digits[end - 2 * j - 2] = _PAIRS[2 * r]
+        x = q
+    return x
+
+
+@njit(cache=True, nogil=True)
+def _digit_text(d, n, digits):
+    """The n (15 or 17) decimal digits of d into digits[:n], two at a time, without divisions."""
+    hi = np.int64(np.float64(d) / 1e8)  # d // 10^8, give or take one: fixed below
+    lo = d - hi * 100000000
+    if lo < 0:
+        hi -= 1
+        lo += 100000000
+    elif lo >= 100000000:
+        hi += 1
+        lo -= 100000000
+    _pairs(np.uint64(lo), digits, n, 8)
+    rest = _pairs(np.uint64(hi), digits, n - 8, n - 9)  # 6 or 8 digits, then the first
+    digits[0] = np.uint8(48 + rest)
+
+
 @njit(cache=True, nogil=True)
 def _put_int(out, pos, v):
     if v < 0:
@@ -101,30 +135,27 @@ def _put_int(out, pos, v):
     return pos + n
 
 
+# What `_decimal` found a float to be (`kind`); 15 and 17 are digit counts.
+_NAN, _INF, _ZERO, _WHOLE, _UNSUPPORTED = 0, 1, 2, 3, 4
+
+
 @njit(cache=True, nogil=True)
-def _put_float(out, pos, x, pow10, digits):
-    """Write x at out[pos:]; the new position, or -1 if x is outside the supported range."""
+def _decimal(x, pow10):
+    """(kind, negative, D, e10): x = ±D * 10^(e10 - n + 1) with n = kind digits (15 or 17), or a
+    special kind. Pure arithmetic, so a loop of these overlaps its iterations."""
     if x != x:
-        out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110  # nan
-        return pos + 3
-    if x < 0 or (x == 0 and math.copysign(1.0, x) < 0):
-        out[pos] = 45
-        pos += 1
-        x = -x
-    if x == math.inf:
-        out[pos], out[pos + 1], out[pos + 2] = 105, 110, 102  # inf
-        return pos + 3
-    if x == 0:
-        out[pos], out[pos + 1], out[pos + 2] = 48, 46, 48  # 0.0
-        return pos + 3
-    if x < 1e-30 or x >= 1e14:
-        return -1
-    if x == math.floor(x):  # a whole number (a flag, a count): its digits and ".0"
-        pos = _put_int(out, pos, np.int64(x))
-        out[pos], out[pos + 1] = 46, 48
-        return pos + 2
-    d, e10 = _digits(x, 17, pow10)
-    n = 17
+        return _NAN, False, np.int64(0), 0
+    neg = x < 0 or (x == 0 and math.copysign(1.0, x) < 0)
+    a = -x if neg else x
+    if a == math.inf:
+        return _INF, neg, np.int64(0), 0
+    if a == 0:
+        return _ZERO, neg, np.int64(0), 0
+    if a < 1e-30 or a >= 1e14:
+        return _UNSUPPORTED, neg, np.int64(0), 0
+    if a == math.floor(a):  # a whole number (a flag, a count): its digits and ".0"
+        return _WHOLE, neg, np.int64(a), 0
+    d, e10 = _digits(a, 17, pow10)
     k = 14 - e10
     if 0 <= k <= 22:  # 15 digits (rounded from the 17) when they read back the same
         d15 = (d + 50) // 100
@@ -132,26 +163,34 @@ def _put_float(out, pos, x, pow10, digits):
         if d15 == 1000000000000000:
             d15 = 100000000000000
             e15 += 1
-        if np.float64(d15) / pow10[14 - e15] == x:
-            d, e10, n = d15, e15, 15
-    u = np.uint64(d)
-    ten = np.uint64(10)
-    q = u // ten
-    while n > 1 and u == q * ten:  # drop trailing zeros
-        u = q
-        q = u // ten
+        if np.float64(d15) / pow10[14 - e15] == a:
+            return 15, neg, d15, e15
+    return 17, neg, d, e10
+
+
+@njit(cache=True, nogil=True)
+def _put_decimal(out, pos, kind, neg, d, e10, digits):
+    """Write what `_decimal` found at out[pos:]; the new position."""
+    if kind == _NAN:
+        out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110  # nan
+        return pos + 3
+    if neg:
+        out[pos] = 45
+        pos += 1
+    if kind == _INF:
+        out[pos], out[pos + 1], out[pos + 2] = 105, 110, 102  # inf
+        return pos + 3
+    if kind == _ZERO:
+        out[pos], out[pos + 1], out[pos + 2] = 48, 46, 48  # 0.0
+        return pos + 3
+    if kind == _WHOLE:
+        pos = _put_int(out, pos, d)
+        out[pos], out[pos + 1] = 46, 48
+        return pos + 2
+    n = kind
+    _digit_text(d, n, digits)
+    while n > 1 and digits[n - 1] == 48:  # drop trailing zeros
         n -= 1
-    i = n - 1
-    hundred = np.uint64(100)
-    while i > 0:  # two digits a division
-        q = u // hundred
-        r = u - q * hundred
-        digits[i] = _PAIRS[2 * r + 1]
-        digits[i - 1] = _PAIRS[2 * r]
-        u = q
-        i -= 2
-    if i == 0:
-        digits[0] = np.uint8(48 + u)
     if -4 <= e10 < 16:
         if e10 >= 0:
             for i in range(e10 + 1):
@@ -191,7 +230,7 @@ def _put_float(out, pos, x, pow10, digits):
     if e < 10:
         out[pos] = 48
         pos += 1
-    return _put_int(out, pos, e)
+    return _put_int(out, pos, np.int64(e))
 
 
 @njit(cache=True, nogil=True)
@@ -199,9 +238,21 @@ def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
     """Rows `prefix[starts[i]:ends[i]]` (if any), then the cells in `order` (k >= 0: floats[i, k],
     k < 0: ints[i, -1 - k]), comma separated, each row ending in a newline. Returns the bytes
     used, or -1 - i for row i holding a float outside the supported range."""
+    n, m = floats.shape
+    # First every float's digits (independent iterations, which the CPU overlaps), then the text.
+    kinds = np.empty((n, m), dtype=np.int8)
+    negs = np.empty((n, m), dtype=np.bool_)
+    ds = np.empty((n, m), dtype=np.int64)
+    es = np.empty((n, m), dtype=np.int16)
+    for i in range(n):
+        for j in range(m):
+            kind, neg, d, e10 = _decimal(floats[i, j], pow10)
+            if kind == _UNSUPPORTED:
+                return -1 - i
+            kinds[i, j], negs[i, j], ds[i, j], es[i, j] = kind, neg, d, e10
     pos = 0
     digits = np.empty(17, dtype=np.uint8)
-    for i in range(floats.shape[0]):
+    for i in range(n):
         first = True
         if starts.shape[0]:
             for j in range(starts[i], ends[i]):
@@ -214,9 +265,7 @@ def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
                 pos += 1
             first = False
             if k >= 0:
-                pos = _put_float(out, pos, floats[i, k], pow10, digits)
-                if pos < 0:
-                    return -1 - i
+                pos = _put_decimal(out, pos, kinds[i, k], negs[i, k], ds[i, k], es[i, k], digits)
             else:
                 pos = _put_int(out, pos, ints[i, -1 - k])
         out[pos] = 10

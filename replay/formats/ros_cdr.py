@@ -97,17 +97,33 @@ class Layout:
         """`(N, size)` uint8 messages; `values` maps float field names to (N, count) or (count,)."""
         n = t_ns.shape[0]
         out = np.empty((n, self.size), dtype=np.uint8)
-        out[:] = np.frombuffer(self.template, dtype=np.uint8)
+        self.encode_into(out.reshape(-1), 0, self.size, t_ns, values)
+        return out
+
+    def encode_into(
+        self, buf: np.ndarray, start: int, stride: int, t_ns: np.ndarray, values: dict
+    ) -> None:
+        """Write N messages into the flat uint8 array `buf`: message i at `start + i * stride`
+        (so straight into the records of an MCAP chunk, without a copy)."""
+        n = t_ns.shape[0]
+        rows = np.ndarray((n, self.size), np.uint8, buffer=buf, offset=start, strides=(stride, 1))
+        rows[:] = np.frombuffer(self.template, dtype=np.uint8)
         sec, nsec = np.divmod(np.asarray(t_ns, dtype=np.int64), 1_000_000_000)
-        self._view(out, self.stamp, 1, "<i4")[:, 0] = sec
-        self._view(out, self.stamp + 4, 1, "<u4")[:, 0] = nsec
+        self._field(buf, start, stride, n, self.stamp, 1, "<i4")[:, 0] = sec
+        self._field(buf, start, stride, n, self.stamp + 4, 1, "<u4")[:, 0] = nsec
         for name, value in values.items():
             offset, count = self.floats[name]
             value = np.asarray(value, dtype=np.float64)
             if name == "quat":
                 value = _to_ros(value)
-            self._view(out, offset, count, "<f8")[:] = value
-        return out
+            self._field(buf, start, stride, n, offset, count, "<f8")[:] = value
+
+    @staticmethod
+    def _field(buf, start, stride, n, offset, count, dtype) -> np.ndarray:
+        return np.ndarray(
+            (n, count), dtype=dtype, buffer=buf, offset=start + offset,
+            strides=(stride, np.dtype(dtype).itemsize),
+        )  # fmt: skip
 
     def decode(self, rows: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """int64 ns stamps (N,) and each float field (N, count) from `(N, size)` uint8 messages."""
