@@ -279,7 +279,7 @@ def decode_batch(typename: str, payloads) -> tuple[np.ndarray, dict[str, np.ndar
         payloads = [row.tobytes() for row in payloads]
     if payloads:
         layout = ros_cdr.layout_of(typename, payloads[0])
-        if layout is not None and all(len(p) == layout.size for p in payloads):
+        if layout is not None and min(map(len, payloads)) == max(map(len, payloads)) == layout.size:
             rows = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(-1, layout.size)
             return layout.decode(rows)
     return _decode_slow(typename, payloads)

@@ -11,6 +11,7 @@ ROS stores quaternions `x, y, z, w`; here they are converted from and to our `[w
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,5 +169,10 @@ def layout_of(typename: str, payload: bytes) -> Layout | None:
             pos += 4 + length
         else:
             pos += (-(pos - 4) % 8) + 8 * field[2]
-    layout = Layout.build(fields, strings)
+    layout = _built(typename, tuple(strings.items()))
     return layout if layout.size == len(payload) else None
+
+
+@functools.lru_cache(maxsize=64)
+def _built(typename: str, strings: tuple) -> Layout:
+    return Layout.build(TYPES[typename], dict(strings))

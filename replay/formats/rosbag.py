@@ -19,6 +19,7 @@ from replay.formats.mcap import UT_PER_T, decode_batch, pick_topic
 from replay.recording import Recording
 
 IMU, MAG = "sensor_msgs/msg/Imu", "sensor_msgs/msg/MagneticField"
+_BATCH = 4096  # messages of a stream decoded at a time
 
 
 def bag_path(path: str | os.PathLike[str]) -> Path:
@@ -66,22 +67,26 @@ def iter_bag(
         meta = {"source": str(where), "format": "rosbag", "topic": imu_topic}
         aligner = align.Aligner(streams.values(), samples, meta)
         wanted = [c for c in reader.connections if c.topic in streams]
+        # Per stream: (connection, raw messages) segments waiting to be decoded, and their count.
         batch: dict[str, list] = {name: [] for name in streams}
+        waiting = dict.fromkeys(streams, 0)
         count = 0
 
         def drain(name: str):
             t_ns, v = _decode(reader, IMU if streams[name] == "imu" else MAG, batch[name])
-            batch[name] = []
+            batch[name], waiting[name] = [], 0
             if streams[name] == "imu":
                 aligner.add("imu", t_ns, v["angular_velocity"], v["linear_acceleration"])
             else:
                 aligner.add("mag", t_ns, v["magnetic_field"] * UT_PER_T)
 
-        for conn, _, data in reader.messages(connections=wanted):
-            batch[conn.topic].append((conn, data))
-            count += conn.topic == imu_topic
-            if len(batch[conn.topic]) >= 4096:
-                drain(conn.topic)
+        for conn, datas in _rows(reader, wanted):
+            name = conn.topic
+            batch[name].append((conn, datas))
+            waiting[name] += len(datas)
+            count += len(datas) if name == imu_topic else 0
+            if waiting[name] >= _BATCH:
+                drain(name)
                 yield from aligner.chunks()
         if count == 0:
             raise ValueError(f"{where}: topic {imu_topic} has no messages")
@@ -93,20 +98,84 @@ def iter_bag(
         reader.close()
 
 
-def _decode(reader, typename: str, items: list) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Header stamps and fields; ROS 2 CDR in one batch, ROS 1 message by message."""
-    if items and items[0][0].msgtype == typename and _is_ros2(items[0][0]):
-        return decode_batch(typename, [bytes(d) for _, d in items])
-    t = np.empty(len(items), dtype=np.int64)
+def _rows(reader, wanted: list) -> Iterator[tuple[object, list]]:
+    """(connection, [raw messages]) of the `wanted` connections in rosbags' order (storage file
+    by file, by bag timestamp), a message at a time; from an uncompressed ROS 2 sqlite3 bag with
+    a single wanted topic, `_BATCH` messages at a time, fetched by sqlite in one SELECT."""
+    fast = _sqlite_storages(reader)
+    if fast is None:
+        for conn, _, data in reader.messages(connections=wanted):
+            yield conn, [data]
+        return
+    import sqlite3
+
+    for storage in fast:
+        ids = {}
+        for x in storage.connections:
+            conn = next((y for y in wanted if y.topic == x.topic and y.msgtype == x.msgtype), None)
+            if conn is not None:
+                ids[x.id] = conn
+        if not ids:
+            continue
+        marks = ",".join("?" for _ in ids)
+        db = sqlite3.connect(Path(storage.path).absolute().as_uri() + "?mode=ro", uri=True)
+        try:
+            db.execute("PRAGMA mmap_size = 1099511627776")  # read pages mapped, not copied
+            if len(ids) == 1:
+                ((cid, conn),) = ids.items()
+                rows = db.execute(
+                    "SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp", (cid,)
+                )
+                while block := rows.fetchmany(_BATCH):
+                    yield conn, [data for (data,) in block]
+            else:
+                rows = db.execute(
+                    f"SELECT topic_id, data FROM messages WHERE topic_id IN ({marks}) "
+                    "ORDER BY timestamp",
+                    tuple(ids),
+                )
+                for cid, data in rows:
+                    yield ids[cid], [data]
+        finally:
+            db.close()
+
+
+def _sqlite_storages(reader) -> list | None:
+    """The sqlite3 storages of a single uncompressed ROS 2 bag, or None (rosbags reads it)."""
+    bags = getattr(reader, "readers", [])
+    if len(bags) != 1 or getattr(bags[0], "compression_mode", None) != "":
+        return None
+    storages = getattr(getattr(bags[0], "storage", None), "storages", None)
+    if not storages or not all(getattr(st, "dbconn", None) is not None for st in storages):
+        return None
+    return list(storages)
+
+
+def _decode(reader, typename: str, segments: list) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Header stamps and fields of (connection, [raw messages]) segments; ROS 2 CDR in one batch,
+    ROS 1 message by message."""
+    first = segments[0][0]
+    if first.msgtype == typename and _is_ros2(first):
+        datas = segments[0][1] if len(segments) == 1 else [d for _, ds in segments for d in ds]
+        if not all(type(d) is bytes for d in datas):
+            datas = [bytes(d) for d in datas]
+        return decode_batch(typename, datas)
+    n = sum(len(ds) for _, ds in segments)
+    t = np.empty(n, dtype=np.int64)
     out: dict[str, list] = {}
-    for k, (conn, data) in enumerate(items):
-        msg = reader.deserialize(data, conn.msgtype)
-        t[k] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        for name in (
-            ("angular_velocity", "linear_acceleration") if typename == IMU else ("magnetic_field",)
-        ):
-            v = getattr(msg, name)
-            out.setdefault(name, []).append((v.x, v.y, v.z))
+    k = 0
+    for conn, datas in segments:
+        for data in datas:
+            msg = reader.deserialize(data, conn.msgtype)
+            t[k] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            k += 1
+            for name in (
+                ("angular_velocity", "linear_acceleration")
+                if typename == IMU
+                else ("magnetic_field",)
+            ):
+                v = getattr(msg, name)
+                out.setdefault(name, []).append((v.x, v.y, v.z))
     return t, {k: np.asarray(v, dtype=np.float64).reshape(-1, 3) for k, v in out.items()}
 
 

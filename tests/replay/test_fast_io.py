@@ -218,3 +218,67 @@ def test_a_reader_error_reaches_the_caller_after_the_chunks_before_it(tmp_path, 
         runner.replay_log(str(log), output=str(out), progress=False)
     back = read_csv(out)  # the two chunks before the bad one, whole
     np.testing.assert_array_equal(back.gyr, rec.gyr[:1000])
+
+
+def _write_bag(path, rec, mag: bool):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from replay.formats import mcap, ros_cdr
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    t_ns = mcap._t_ns(rec)
+    cov = np.zeros(9)
+    cov[0] = -1.0
+    imu = ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": "imu_link"})
+    rows = imu.encode(
+        t_ns,
+        {
+            "orientation_covariance": cov,
+            "angular_velocity": rec.gyr,
+            "linear_acceleration": rec.acc,
+        },
+    )
+    field = ros_cdr.Layout.build(ros_cdr.MAGNETIC_FIELD, {"frame_id": "imu_link"})
+    mags = field.encode(t_ns + 500_000, {"magnetic_field": rec.mag / 1e6})
+    with Writer(path, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+        c_imu = w.add_connection("/imu/data_raw", "sensor_msgs/msg/Imu", typestore=store)
+        c_mag = w.add_connection("/imu/mag", "sensor_msgs/msg/MagneticField", typestore=store)
+        for k, stamp in enumerate(t_ns.tolist()):
+            w.write(c_imu, stamp, rows[k].tobytes())
+            if mag and k % 2 == 0:
+                w.write(c_mag, stamp + 500_000, mags[k].tobytes())
+
+
+@pytest.mark.parametrize("mag", [False, True])
+def test_a_sqlite_bag_read_in_blocks_matches_rosbags_message_by_message(tmp_path, monkeypatch, mag):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from replay.formats import rosbag
+
+    rec = synthetic.generate("slow-rotation", seed=8, duration_s=30)
+    bag = tmp_path / "bag"
+    _write_bag(bag, rec, mag)
+    monkeypatch.setattr(rosbag, "_BATCH", 700)
+    fast = formats.read(bag)
+    # Oracle: rosbags' own deserialiser, message by message.
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        conns = [c for c in reader.connections if c.topic == "/imu/data_raw"]
+        assert rosbag._sqlite_storages(reader) is not None  # the block path is the one tested
+        msgs = [reader.deserialize(d, c.msgtype) for c, _, d in reader.messages(connections=conns)]
+    gyr = np.array(
+        [[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in msgs]
+    )
+    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in msgs]
+    np.testing.assert_array_equal(fast.gyr, gyr)
+    assert fast.meta["t_ns"].tolist() == stamps
+    # And the same recording as through rosbags' message iterator (the path for other bags).
+    monkeypatch.setattr(rosbag, "_sqlite_storages", lambda reader: None)
+    slow = formats.read(bag)
+    for name in ("t", "gyr", "acc", "mag"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        if a is None or b is None:
+            assert a is None and b is None and name == "mag" and not mag
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=name)
