@@ -51,6 +51,8 @@ _OPTIONAL = {  # Recording attribute -> its columns
 _MOVEMENT = "movement"
 _BOOL = {"0": False, "1": True, "false": False, "true": True}
 _CHUNK_ROWS = 65536
+# Threads formatting a chunk's rows (the compiled formatter runs without the GIL).
+WORKERS = 2
 _NP_TYPES = {"float": np.float64, "int": np.int64, "bool": np.int8}
 
 
@@ -159,9 +161,13 @@ class EstimatesCsvWriter:
             rows = recording.meta.get("csv_rows")
             new = [value for _, value in estimates]
             if isinstance(rows, RowText) and rows.holds(recording):
-                text = numtext.rows(new, prefix=rows.text, starts=rows.starts, ends=rows.ends)
+                text = numtext.rows(
+                    new, prefix=rows.text, starts=rows.starts, ends=rows.ends, workers=WORKERS
+                )
             else:  # a chunk without its text (read again by the careful reader): same columns
-                text = numtext.rows([*_input_cells(recording, self._input_columns), *new])
+                text = numtext.rows(
+                    [*_input_cells(recording, self._input_columns), *new], workers=WORKERS
+                )
             self._file.write(text)
             self._file.flush()
             return
@@ -237,7 +243,7 @@ def _write_rows(f, recording: Recording, time_column: str, exact, columns, heade
         cells = [clock, floats[start:stop]]
         if movement is not None:
             cells.append(movement[start:stop])
-        f.write(numtext.rows(cells))
+        f.write(numtext.rows(cells, workers=WORKERS))
 
 
 # --------------------------------------------------------------------------------------------

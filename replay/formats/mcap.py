@@ -60,12 +60,18 @@ class McapWriter:
     """
 
     def __init__(
-        self, path: str | os.PathLike[str], chunk_bytes: int = 1 << 20, compression: str = "zstd"
+        self,
+        path: str | os.PathLike[str],
+        chunk_bytes: int = 1 << 20,
+        compression: str = "zstd",
+        level: int = 1,
+        workers: int = 0,
     ) -> None:
         self.path = os.fspath(path)
         self._writer = mcap_bulk.BulkWriter(
-            self.path, "ros2", "orient-imu", chunk_bytes, compression=compression
-        )
+            self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
+            workers=workers,
+        )  # fmt: skip
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._layouts = {
@@ -136,12 +142,20 @@ class McapWriter:
         self.close()
 
 
+# zstd level of `orient replay -o x.mcap`: an estimates file is ~1 kB a sample before compression,
+# and compressing it is most of the writing. Level -3 compresses ~1.3x faster than level 1 for a
+# file ~12% larger (measured on a 1 kHz replay, benchmarks/replay.py); any zstd reader reads it.
+ESTIMATES_LEVEL = -3
+
+
 class EstimatesMcapWriter:
     """Raw samples and estimates a chunk at a time, flushed after each: a crash mid-way leaves a
     file readable up to the last chunk written."""
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        self._writer = McapWriter(path)
+    def __init__(
+        self, path: str | os.PathLike[str], level: int = ESTIMATES_LEVEL, workers: int = 2
+    ) -> None:
+        self._writer = McapWriter(path, level=level, workers=workers)
 
     def write(self, recording: Recording, estimate) -> None:
         t_ns = _t_ns(recording)

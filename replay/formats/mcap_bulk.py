@@ -10,6 +10,7 @@ the tests. Message index records are not written (they are optional; readers use
 
 from __future__ import annotations
 
+import collections
 import os
 import struct
 import zlib
@@ -37,16 +38,32 @@ _MESSAGE_HEAD = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequenc
 COMPRESSIONS = ("zstd", "lz4", "")
 
 
-def _compress(compression: str, data: np.ndarray) -> bytes:
+def _compress(compression: str, level: int, data: np.ndarray) -> bytes:
     if compression == "zstd":
         import zstandard
 
-        return zstandard.ZstdCompressor(level=1).compress(data)
+        return zstandard.ZstdCompressor(level=level).compress(data)
     if compression == "lz4":
         import lz4.frame
 
         return lz4.frame.compress(data)
     return data.tobytes()
+
+
+def _pack(compression: str, level: int, data: np.ndarray) -> tuple[bytes, int]:
+    """A chunk's compressed bytes and the CRC-32 of its records (both release the GIL)."""
+    return _compress(compression, level, data), crc32(data)
+
+
+_POOLS: dict[int, object] = {}
+
+
+def _pool(workers: int):
+    from concurrent.futures import ThreadPoolExecutor
+
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix="mcap-chunks")
+    return _POOLS[workers]
 
 
 def crc32(data, value: int = 0) -> int:
@@ -77,12 +94,17 @@ class BulkWriter:
         library: str,
         chunk_bytes: int = 1 << 20,
         compression: str = "zstd",
+        level: int = 1,
+        workers: int = 0,
     ):
         if compression not in COMPRESSIONS:
             raise ValueError(
                 f"MCAP chunk compression must be one of {COMPRESSIONS}, got {compression!r}"
             )
         self._compression = compression
+        self._level = level  # zstd's: 1 is its fast default, negative levels faster still
+        self._workers = workers  # threads compressing chunks (0: in the caller's thread)
+        self._inflight: collections.deque = collections.deque()
         self._file = open(path, "wb")  # closed in finish()
         self._file.write(MAGIC + _records(Header(profile=profile, library=library)))
         self._chunk_bytes = chunk_bytes
@@ -97,12 +119,14 @@ class BulkWriter:
         self._times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        self._drain()  # records in the order the sequential writer puts them
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(schema)
         self._file.write(_records(schema))
         return schema.id
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        self._drain()
         channel = Channel(
             id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
             schema_id=schema_id, metadata={},
@@ -173,15 +197,38 @@ class BulkWriter:
         return out.view(np.uint8).reshape(-1)
 
     def flush_chunk(self) -> None:
-        """Write what is pending as one compressed chunk (a reader can stop after any chunk)."""
+        """Make what is pending one compressed chunk (a reader can stop after any chunk). With
+        `workers`, chunks are compressed in that many threads and written in order as they
+        finish; `sync` and `finish` wait for them all."""
         if not self._pending:
             return
         data = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
-        compressed = _compress(self._compression, data)
         start, end = self._pending_times
+        self._pending, self._pending_bytes = [], 0
+        self._pending_times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
+        if not self._workers:
+            self._emit(*_pack(self._compression, self._level, data), data.size, start, end)
+            return
+        job = _pool(self._workers).submit(_pack, self._compression, self._level, data)
+        self._inflight.append((job, data.size, start, end))
+        while self._inflight and (
+            self._inflight[0][0].done() or len(self._inflight) > 2 * self._workers
+        ):
+            self._write_next()
+
+    def _write_next(self) -> None:
+        job, size, start, end = self._inflight.popleft()
+        self._emit(*job.result(), size, start, end)
+
+    def _drain(self) -> None:
+        """Write every chunk still being compressed, in order."""
+        while self._inflight:
+            self._write_next()
+
+    def _emit(self, compressed: bytes, crc: int, size: int, start: int, end: int) -> None:
         chunk = Chunk(
             compression=self._compression, data=compressed, message_start_time=start,
-            message_end_time=end, uncompressed_crc=crc32(data), uncompressed_size=data.size,
+            message_end_time=end, uncompressed_crc=crc, uncompressed_size=size,
         )  # fmt: skip
         offset = self._file.tell()
         length = self._write_chunk(chunk)
@@ -190,12 +237,10 @@ class BulkWriter:
                 message_start_time=start, message_end_time=end, chunk_start_offset=offset,
                 chunk_length=length, message_index_offsets={}, message_index_length=0,
                 compression=self._compression, compressed_size=len(compressed),
-                uncompressed_size=data.size,
+                uncompressed_size=size,
             )
         )  # fmt: skip
         self._times = [min(self._times[0], start), max(self._times[1], end)]
-        self._pending, self._pending_bytes = [], 0
-        self._pending_times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
 
     def _write_chunk(self, chunk: Chunk) -> int:
         """The Chunk record, as `Chunk.write` lays it out, without copying the data; its length."""
@@ -213,12 +258,14 @@ class BulkWriter:
     def sync(self) -> None:
         """Finish the pending chunk and push the file to the disk."""
         self.flush_chunk()
+        self._drain()
         self._file.flush()
         os.fsync(self._file.fileno())
 
     def abandon(self) -> None:
         """Close the file as it is, after a write error: chunks already written stay readable."""
         self._pending, self._pending_bytes = [], 0
+        self._inflight.clear()
         if not self._file.closed:
             try:
                 self._file.close()
@@ -230,6 +277,7 @@ class BulkWriter:
         if self._file.closed:
             return
         self.flush_chunk()
+        self._drain()
         self._file.write(_records(DataEnd(data_section_crc=0)))
         summary_start = self._file.tell()
         count = sum(self._counts.values())

@@ -18,6 +18,7 @@ into one byte buffer by numba, without the GIL (so it overlaps the filter):
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -278,10 +279,11 @@ def rows(
     prefix: np.ndarray | None = None,
     starts: np.ndarray | None = None,
     ends: np.ndarray | None = None,
+    workers: int = 1,
 ) -> bytes:
     """CSV text of N rows: `prefix[starts[i]:ends[i]]` verbatim (uint8 bytes, optional), then the
     cells, from `cells`: (N,) or (N, k) arrays, float ones as floats, integer or bool ones as
-    ints, in that order."""
+    ints, in that order. `workers` > 1 formats blocks of rows in that many threads."""
     cells = [np.asarray(c) for c in cells]
     cells = [c[:, None] if c.ndim == 1 else c for c in cells]
     n = cells[0].shape[0] if cells else len(starts)
@@ -302,12 +304,42 @@ def rows(
     if prefix is None:
         prefix = np.zeros(0, np.uint8)
         starts = ends = np.zeros(0, np.int64)
-        verbatim = 0
     else:
         starts = np.asarray(starts, np.int64)
         ends = np.asarray(ends, np.int64)
-        verbatim = int((ends - starts).sum())
-    size = verbatim + n * (FLOAT_WIDTH * nf + INT_WIDTH * ni + 1)
+    if workers > 1 and n >= 2 * _MIN_SPLIT:
+        # Row blocks formatted side by side (the kernel runs without the GIL), joined in order.
+        bounds = np.linspace(0, n, min(workers, n // _MIN_SPLIT) + 1).astype(int)
+        parts = [
+            (
+                floats[a:b],
+                ints[a:b],
+                starts[a:b] if starts.size else starts,
+                ends[a:b] if ends.size else ends,
+            )
+            for a, b in itertools.pairwise(bounds.tolist())
+        ]
+        texts = _pool(workers).map(lambda part: _format(*part[:2], order, prefix, *part[2:]), parts)
+        return b"".join(texts)
+    return _format(floats, ints, order, prefix, starts, ends)
+
+
+_MIN_SPLIT = 4096
+_POOLS: dict[int, object] = {}
+
+
+def _pool(workers: int):
+    from concurrent.futures import ThreadPoolExecutor
+
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix="numtext")
+    return _POOLS[workers]
+
+
+def _format(floats, ints, order, prefix, starts, ends) -> bytes:
+    n = floats.shape[0]
+    verbatim = int((ends - starts).sum()) if starts.size else 0
+    size = verbatim + n * (FLOAT_WIDTH * floats.shape[1] + INT_WIDTH * ints.shape[1] + 1)
     out = np.empty(size, dtype=np.uint8)
     used = _write_rows(out, prefix, starts, ends, floats, ints, order, _POW10)
     if used >= 0:

@@ -282,3 +282,62 @@ def test_a_sqlite_bag_read_in_blocks_matches_rosbags_message_by_message(tmp_path
             assert a is None and b is None and name == "mag" and not mag
         else:
             np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def test_rows_formatted_in_threads_are_the_same_bytes():
+    rng = np.random.default_rng(9)
+    n = 20_000
+    floats = rng.standard_normal((n, 5))
+    ints = rng.integers(-(10**12), 10**12, (n, 2))
+    text = b"".join(b"row%d,x" % i + b"\n" for i in range(n))
+    buf = np.frombuffer(text, np.uint8)
+    ends = np.flatnonzero(buf == 10)
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    args = dict(prefix=buf, starts=starts, ends=ends)
+    one = numtext.rows([floats, ints], workers=1, **args)
+    assert numtext.rows([floats, ints], workers=3, **args) == one
+    assert one.splitlines()[123].startswith(b"row123,x,")
+
+
+@pytest.mark.parametrize("level", [1, -3])
+def test_chunks_compressed_in_threads_give_the_same_file(tmp_path, level):
+    from replay.formats.mcap import McapWriter
+
+    rec = synthetic.generate("slow-rotation", seed=10, duration_s=30)
+    est = _sequential_estimate(rec)
+    t_ns = np.int64(1_700_000_000_000_000_000) + np.rint(rec.t * 1e9).astype(np.int64)
+    files = []
+    for workers in (0, 2):
+        path = tmp_path / f"w{workers}.mcap"
+        with McapWriter(path, chunk_bytes=1 << 16, level=level, workers=workers) as w:
+            for i in range(0, len(rec), 1000):
+                j = i + 1000
+                w.write_raw(t_ns[i:j], rec.gyr[i:j], rec.acc[i:j], rec.mag[i:j])
+                w.write_estimates(t_ns[i:j], est.quat[i:j], est.attitude_std[i:j], rec.gyr[i:j])
+                if i == 3000:
+                    w.write_raw(t_ns[i:j], rec.gyr[i:j], rec.acc[i:j], truth_quat=rec.quat[i:j])
+                w.flush()
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+
+
+def test_a_replayed_mcap_reads_with_mcaps_own_reader_and_decoder(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    rec, log = _mcap_log(tmp_path, seconds=30)
+    out = tmp_path / "out.mcap"
+    runner.replay_log(str(log), output=str(out), progress=False)
+    est = _sequential_estimate(formats.read(log))
+    quats, counts = [], {}
+    with open(out, "rb") as f:
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/imu/data":
+                q = msg.orientation
+                quats.append([q.w, q.x, q.y, q.z])
+    assert counts == {
+        t: len(rec) for t in ("/imu/data_raw", "/imu/mag", "/imu/data", "/tf", "/imu/truth")
+    }
+    np.testing.assert_array_equal(np.array(quats), est.quat)
