@@ -26,19 +26,22 @@ def check(
     where = source or rec.meta.get("source", "recording")
     _check_time(rec.t, where, first_sample, previous_t)
     notes = []
+    finite = {}
     for name in ("gyr", "acc", "mag"):
         value = getattr(rec, name)
         if value is None:
             continue
-        bad = ~np.all(np.isfinite(value), axis=1)
+        finite[name] = np.all(np.isfinite(value), axis=1)
+        bad = ~finite[name]
         if np.any(bad):
             first = int(np.argmax(bad)) + first_sample
             notes.append(
                 f"{where}: {int(bad.sum())} samples with non-finite {name} (first at sample "
                 f"{first}); the filter skips them"
             )
-    _check_acc_units(rec.acc, where)
-    _check_gyr_units(rec, where)
+    acc_norm = np.linalg.norm(rec.acc, axis=1)  # once, for both unit checks
+    _check_acc_units(acc_norm, where)
+    _check_gyr_units(rec, where, acc_norm, finite["gyr"] & finite["acc"])
     return notes
 
 
@@ -60,9 +63,8 @@ def _check_time(t: np.ndarray, where: str, first_sample: int, previous_t: float 
         )
 
 
-def _check_acc_units(acc: np.ndarray, where: str) -> None:
-    norm = np.linalg.norm(acc, axis=1)
-    norm = norm[np.isfinite(norm)]
+def _check_acc_units(acc_norm: np.ndarray, where: str) -> None:
+    norm = acc_norm[np.isfinite(acc_norm)]
     if norm.size == 0:
         raise ValueError(f"{where}: no finite accelerometer sample")
     median = float(np.median(norm))
@@ -84,11 +86,12 @@ def _check_acc_units(acc: np.ndarray, where: str) -> None:
         )
 
 
-def _check_gyr_units(rec: Recording, where: str) -> None:
+def _check_gyr_units(rec: Recording, where: str, acc_norm: np.ndarray, ok: np.ndarray) -> None:
     """°/s read as rad/s turns rotations 57x too fast; the accelerometer's view of gravity tells.
 
     Between quasi-still moments (|acc| near g), the gyro's rotation must carry the first gravity
     direction onto the second. Try both unit readings and keep the one that explains it.
+    `acc_norm` is |acc| per sample, `ok` where both gyr and acc are finite.
     """
     gyr, acc, t = rec.gyr, rec.acc, rec.t
     fast = np.nanpercentile(np.linalg.norm(gyr, axis=1), 99) if len(t) else 0.0
@@ -97,10 +100,9 @@ def _check_gyr_units(rec: Recording, where: str) -> None:
             f"{where}: gyr reaches {fast:.0f} rad/s (99th percentile), beyond any MEMS gyro; it "
             "looks like °/s: the gyroscope must be in rad/s (multiply by π/180)"
         )
-    ok = np.all(np.isfinite(gyr), axis=1) & np.all(np.isfinite(acc), axis=1)
     if ok.sum() < 100 or not np.all(ok):
         return
-    still = np.abs(np.linalg.norm(acc, axis=1) - G) < 0.05 * G
+    still = np.abs(acc_norm - G) < 0.05 * G
     idx = np.flatnonzero(still)
     step = max(1, round(0.2 * rec.rate_hz)) if np.isfinite(rec.rate_hz) else 20
     idx = idx[:: max(1, step)]

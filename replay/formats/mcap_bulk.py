@@ -412,7 +412,7 @@ def message_rows(
         size = int(data_len[0])
         steps = np.diff(data_start)
         if steps.size == 0 or np.all(steps == steps[0]):
-            # Evenly spaced records (one writer's batch): a strided view, copied once.
+            # Evenly spaced records (one writer's batch): a strided view, decoded in place.
             step = int(steps[0]) if steps.size else size
             view = np.lib.stride_tricks.as_strided(
                 buf[data_start[0] :],
@@ -420,7 +420,7 @@ def message_rows(
                 strides=(step, 1),
                 writeable=False,
             )
-            return table[:, 4], view.copy()
+            return table[:, 4], view
         idx = data_start[:, None] + np.arange(size)[None, :]
         return table[:, 4], buf[idx]
     return table[:, 4], [

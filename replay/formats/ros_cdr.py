@@ -127,12 +127,17 @@ class Layout:
         )  # fmt: skip
 
     def decode(self, rows: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """int64 ns stamps (N,) and each float field (N, count) from `(N, size)` uint8 messages."""
-        sec = self._view(rows, self.stamp, 1, "<i4")[:, 0].astype(np.int64)
-        nsec = self._view(rows, self.stamp + 4, 1, "<u4")[:, 0].astype(np.int64)
+        """int64 ns stamps (N,) and each float field (N, count) from `(N, size)` uint8 messages
+        (any row stride: a strided view into a decompressed MCAP chunk is read in place)."""
+
+        def field(offset, count, dtype):
+            return rows[:, offset : offset + count * np.dtype(dtype).itemsize].view(dtype)
+
+        sec = field(self.stamp, 1, "<i4")[:, 0].astype(np.int64)
+        nsec = field(self.stamp + 4, 1, "<u4")[:, 0].astype(np.int64)
         values = {}
         for name, (offset, count) in self.floats.items():
-            v = self._view(rows, offset, count, "<f8").copy()
+            v = np.ascontiguousarray(field(offset, count, "<f8"), dtype=np.float64)
             values[name] = _from_ros(v) if name == "quat" else v
         return sec * 1_000_000_000 + nsec, values
 
