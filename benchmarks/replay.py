@@ -7,6 +7,8 @@ written once per format outside the timing. Then, per format, in one process: re
 (`replay.formats.iter_read`, chunk by chunk), and `orient replay LOG -o OUT` end to end
 (`runner.replay_log`: read, check, estimate, write samples and estimates in the same format, bags as
 MCAP, score), against the filter alone on arrays in memory. Target: end to end <= 3x the filter.
+For the breakdown, reading alone (`iter_read`, every chunk) and writing alone (those chunks and
+their estimates through `open_writer`) are timed too; replay overlaps them on threads.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from estimator import OrientationFilter
 from replay import formats, runner, synthetic
 from replay.recording import Recording
 
@@ -91,9 +94,9 @@ def main() -> None:
         filter_s = min(filter_s, time.perf_counter() - start)
 
     table = Table(title=f"replay end to end, {n:,} samples")
-    for col in ("format", "read s", "replay -o s", "M samples/s", "replay / filter"):
+    for col in ("format", "read s", "write s", "replay -o s", "M samples/s", "replay / filter"):
         table.add_column(col, justify="right")
-    table.add_row("filter alone", "", f"{filter_s:.2f}", f"{n / filter_s / 1e6:.2f}", "1.00x")
+    table.add_row("filter alone", "", "", f"{filter_s:.2f}", f"{n / filter_s / 1e6:.2f}", "1.00x")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.formats.split(","):
             src = Path(tmp) / {"csv": "log.csv", "mcap": "log.mcap", "rosbag": "bag"}[name]
@@ -103,17 +106,30 @@ def main() -> None:
                 else:
                     formats.write(src, rec)
             out = Path(tmp) / ("out.csv" if name == "csv" else "out.mcap")
+            # The stages alone, for the breakdown: reading (chunk by chunk, held in memory), then
+            # writing those chunks and their estimates (computed outside the timing).
             t0 = time.perf_counter()
-            count = sum(len(chunk) for chunk in formats.iter_read(src))
+            chunks = list(formats.iter_read(src))
             t1 = time.perf_counter()
-            replay = runner.replay_log(str(src), output=str(out), progress=False)
+            f = OrientationFilter()
+            estimates = [f.update(c.t, c.gyr, c.acc, c.mag) for c in chunks]
             t2 = time.perf_counter()
+            with formats.open_writer(out) as writer:
+                for chunk, est in zip(chunks, estimates, strict=True):
+                    writer.write(chunk, est)
+            t3 = time.perf_counter()
+            count = sum(len(c) for c in chunks)
+            del chunks, estimates
+            os.remove(out)
+            t4 = time.perf_counter()
+            replay = runner.replay_log(str(src), output=str(out), progress=False)
+            t5 = time.perf_counter()
             assert count == replay.samples == n
-            ratio = (t2 - t1) / filter_s
+            ratio = (t5 - t4) / filter_s
             style = "green" if ratio <= 3 else "red"
             table.add_row(
-                name, f"{t1 - t0:.2f}", f"{t2 - t1:.2f}", f"{n / (t2 - t1) / 1e6:.2f}",
-                f"[{style}]{ratio:.1f}x[/{style}]",
+                name, f"{t1 - t0:.2f}", f"{t3 - t2:.2f}", f"{t5 - t4:.2f}",
+                f"{n / (t5 - t4) / 1e6:.2f}", f"[{style}]{ratio:.1f}x[/{style}]",
             )  # fmt: skip
     console.print(table)
     console.print("target: total <= 3x the filter alone, for each format")
