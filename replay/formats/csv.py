@@ -586,30 +586,26 @@ def _blocks(path, header: list[str], header_line: int, kinds, samples: int):
     with open(path, "rb") as f:
         for _ in range(header_line):
             f.readline()
-        tail = b""
+        data = b""
+        lines = np.zeros(0, np.int64)  # the newlines in data
         eof = False
-        while not (eof and not tail):
-            parts = [tail]
-            count = tail.count(b"\n")
-            while count < samples and not eof:
+        while True:
+            while lines.size < samples and not eof:
                 more = f.read(_BLOCK_BYTES)
                 eof = not more
-                parts.append(more)
-                count += more.count(b"\n")
-            data = b"".join(parts)
-            buf = np.frombuffer(data, dtype=np.uint8)
-            newlines = np.flatnonzero(buf == 10)
-            if newlines.size > samples:
-                cut = int(newlines[samples - 1]) + 1
-                newlines = newlines[:samples]
-            elif eof:
-                cut = len(data)
-            else:
-                cut = int(newlines[-1]) + 1 if newlines.size else 0
-            block, tail = data[:cut], data[cut:]
-            if not block:
-                continue
-            text = buf[:cut]
+                if more:
+                    found = numtext.newlines(np.frombuffer(more, dtype=np.uint8)) + len(data)
+                    lines = np.concatenate([lines, found])
+                    data += more
+            if not data:
+                return
+            if lines.size >= samples:
+                cut = int(lines[samples - 1]) + 1
+                newlines, lines = lines[:samples], lines[samples:] - cut
+            else:  # the end of the file
+                cut, newlines, lines = len(data), lines, lines[:0]
+            block, data = data[:cut], data[cut:]
+            text = np.frombuffer(block, dtype=np.uint8)
             starts = np.concatenate([[0], newlines + 1]).astype(np.int64)
             ends = np.append(newlines, cut).astype(np.int64)
             if starts[-1] == cut:  # the block ends in a newline: no row after it
