@@ -25,6 +25,8 @@ import numpy as np
 from numba import njit
 
 _POW10 = np.array([10.0**i for i in range(23)])  # exact in float64 up to 1e22
+_TENS_BIAS = 40
+_TENS = np.array([float(f"1e{i}") for i in range(-_TENS_BIAS, 20)])  # 10^i, nearest float64
 _PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), dtype=np.uint8).copy()
 _SPLIT = 134217729.0  # 2^27 + 1, Dekker's splitter
 FLOAT_WIDTH = 24  # "-1.2345678901234567e-30" and a comma, the most a float cell takes
@@ -45,7 +47,7 @@ def _two_product(a, b):
     return p, e
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _scaled(a, k, pow10):
     """round(a * 10^k) as int64, from a double-double product (k >= 0)."""
     hi = a
@@ -63,10 +65,13 @@ def _scaled(a, k, pow10):
     return np.int64(f) + np.int64(math.floor(frac + 0.5))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _digits(a, n, pow10):
     """(D, e10): a ~ D * 10^(e10 - n + 1) with D of exactly n digits, the nearest such."""
-    e10 = math.floor(math.log10(a))
+    _, e2 = math.frexp(a)  # a = m 2^e2, m in [0.5, 1): log10(a) within 0.302 below e2 log10(2)
+    e10 = math.floor((e2 - 1) * 0.30102999566398120)
+    if a >= _TENS[e10 + 1 + _TENS_BIAS]:
+        e10 += 1  # (an estimate: the loop below corrects a miss by one)
     lower = np.int64(100000000000000) if n == 15 else np.int64(10000000000000000)
     upper = lower * 10
     for _ in range(3):  # log10 may be one off next to a power of ten
@@ -98,7 +103,7 @@ def _pairs(x, digits, end, count):
     return x
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _digit_text(d, n, digits):
     """The n (15 or 17) decimal digits of d into digits[:n], two at a time, without divisions."""
     hi = np.int64(np.float64(d) / 1e8)  # d // 10^8, give or take one: fixed below
@@ -140,7 +145,7 @@ def _put_int(out, pos, v):
 _NAN, _INF, _ZERO, _WHOLE, _UNSUPPORTED = 0, 1, 2, 3, 4
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _decimal(x, pow10):
     """(kind, negative, D, e10): x = ±D * 10^(e10 - n + 1) with n = kind digits (15 or 17), or a
     special kind. Pure arithmetic, so a loop of these overlaps its iterations."""
@@ -169,7 +174,7 @@ def _decimal(x, pow10):
     return 17, neg, d, e10
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _put_decimal(out, pos, kind, neg, d, e10, digits):
     """Write what `_decimal` found at out[pos:]; the new position."""
     if kind == _NAN:
