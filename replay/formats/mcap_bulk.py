@@ -330,7 +330,7 @@ class BulkWriter:
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _walk(buf, out):
     """Records of a decompressed chunk: out[k] = (opcode, start of body, body length, channel,
     log time); returns how many. Channel and time are filled for messages only."""
