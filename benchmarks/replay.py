@@ -106,11 +106,12 @@ def main() -> None:
                 else:
                     formats.write(src, rec)
             out = Path(tmp) / ("out.csv" if name == "csv" else "out.mcap")
-            # The stages alone, for the breakdown: reading (chunk by chunk, held in memory), then
-            # writing those chunks and their estimates (computed outside the timing).
+            # The stages alone, for the breakdown: reading (chunk by chunk), then writing the
+            # chunks and their estimates (read and computed outside the timing).
             t0 = time.perf_counter()
-            chunks = list(formats.iter_read(src))
+            count = sum(len(chunk) for chunk in formats.iter_read(src))
             t1 = time.perf_counter()
+            chunks = list(formats.iter_read(src))
             f = OrientationFilter()
             estimates = [f.update(c.t, c.gyr, c.acc, c.mag) for c in chunks]
             t2 = time.perf_counter()
@@ -118,7 +119,6 @@ def main() -> None:
                 for chunk, est in zip(chunks, estimates, strict=True):
                     writer.write(chunk, est)
             t3 = time.perf_counter()
-            count = sum(len(c) for c in chunks)
             del chunks, estimates
             os.remove(out)
             t4 = time.perf_counter()
