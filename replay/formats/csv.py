@@ -161,14 +161,15 @@ class EstimatesCsvWriter:
             rows = recording.meta.get("csv_rows")
             new = [value for _, value in estimates]
             if isinstance(rows, RowText) and rows.holds(recording):
-                text = numtext.rows(
+                parts = numtext.row_parts(
                     new, prefix=rows.text, starts=rows.starts, ends=rows.ends, workers=WORKERS
                 )
             else:  # a chunk without its text (read again by the careful reader): same columns
-                text = numtext.rows(
+                parts = numtext.row_parts(
                     [*_input_cells(recording, self._input_columns), *new], workers=WORKERS
                 )
-            self._file.write(text)
+            for part in parts:
+                self._file.write(part)
             self._file.flush()
             return
         extra = []
@@ -243,7 +244,8 @@ def _write_rows(f, recording: Recording, time_column: str, exact, columns, heade
         cells = [clock, floats[start:stop]]
         if movement is not None:
             cells.append(movement[start:stop])
-        f.write(numtext.rows(cells, workers=WORKERS))
+        for part in numtext.row_parts(cells, workers=WORKERS):
+            f.write(part)
 
 
 # --------------------------------------------------------------------------------------------
@@ -586,26 +588,38 @@ def _blocks(path, header: list[str], header_line: int, kinds, samples: int):
     with open(path, "rb") as f:
         for _ in range(header_line):
             f.readline()
-        data = b""
-        lines = np.zeros(0, np.int64)  # the newlines in data
+        # Each chunk's rows are read into a buffer of their own (it becomes the chunk's text,
+        # no copy); only the partial row after the chunk's last is carried to the next buffer.
+        carry = np.zeros(0, np.uint8)
+        carry_lines = np.zeros(0, np.int64)  # the newlines in carry
+        guess = _BLOCK_BYTES  # bytes a chunk takes, from the last one
         eof = False
         while True:
+            buf = np.empty(max(guess, carry.size + _BLOCK_BYTES), dtype=np.uint8)
+            buf[: carry.size] = carry
+            filled, lines = carry.size, carry_lines
             while lines.size < samples and not eof:
-                more = f.read(_BLOCK_BYTES)
-                eof = not more
-                if more:
-                    found = numtext.newlines(np.frombuffer(more, dtype=np.uint8)) + len(data)
+                if filled + _BLOCK_BYTES > buf.size:
+                    grown = np.empty(2 * buf.size, dtype=np.uint8)
+                    grown[:filled] = buf[:filled]
+                    buf = grown
+                got = f.readinto(memoryview(buf)[filled : filled + _BLOCK_BYTES])
+                eof = not got
+                if got:
+                    found = numtext.newlines(buf[filled : filled + got]) + filled
                     lines = np.concatenate([lines, found])
-                    data += more
-            if not data:
+                    filled += got
+            if not filled:
                 return
             if lines.size >= samples:
                 cut = int(lines[samples - 1]) + 1
-                newlines, lines = lines[:samples], lines[samples:] - cut
+                newlines = lines[:samples]
+                carry, carry_lines = buf[cut:filled].copy(), lines[samples:] - cut
             else:  # the end of the file
-                cut, newlines, lines = len(data), lines, lines[:0]
-            block, data = data[:cut], data[cut:]
-            text = np.frombuffer(block, dtype=np.uint8)
+                cut, newlines = filled, lines
+                carry, carry_lines = buf[:0], lines[:0]
+            guess = int(cut * 1.05) + _BLOCK_BYTES
+            block = text = buf[:cut]
             starts = np.concatenate([[0], newlines + 1]).astype(np.int64)
             ends = np.append(newlines, cut).astype(np.int64)
             if starts[-1] == cut:  # the block ends in a newline: no row after it

@@ -289,6 +289,18 @@ def rows(
     """CSV text of N rows: `prefix[starts[i]:ends[i]]` verbatim (uint8 bytes, optional), then the
     cells, from `cells`: (N,) or (N, k) arrays, float ones as floats, integer or bool ones as
     ints, in that order. `workers` > 1 formats blocks of rows in that many threads."""
+    return b"".join(bytes(part) for part in row_parts(cells, prefix, starts, ends, workers=workers))
+
+
+def row_parts(
+    cells: list[np.ndarray],
+    prefix: np.ndarray | None = None,
+    starts: np.ndarray | None = None,
+    ends: np.ndarray | None = None,
+    workers: int = 1,
+) -> list:
+    """`rows` as a list of buffers (uint8 arrays or bytes) to write one after the other, without
+    joining them into one object."""
     cells = [np.asarray(c) for c in cells]
     cells = [c[:, None] if c.ndim == 1 else c for c in cells]
     n = cells[0].shape[0] if cells else len(starts)
@@ -324,9 +336,10 @@ def rows(
             )
             for a, b in itertools.pairwise(bounds.tolist())
         ]
-        texts = _pool(workers).map(lambda part: _format(*part[:2], order, prefix, *part[2:]), parts)
-        return b"".join(texts)
-    return _format(floats, ints, order, prefix, starts, ends)
+        return list(
+            _pool(workers).map(lambda part: _format(*part[:2], order, prefix, *part[2:]), parts)
+        )
+    return [_format(floats, ints, order, prefix, starts, ends)]
 
 
 _MIN_SPLIT = 4096
@@ -341,14 +354,14 @@ def _pool(workers: int):
     return _POOLS[workers]
 
 
-def _format(floats, ints, order, prefix, starts, ends) -> bytes:
+def _format(floats, ints, order, prefix, starts, ends):
     n = floats.shape[0]
     verbatim = int((ends - starts).sum()) if starts.size else 0
     size = verbatim + n * (FLOAT_WIDTH * floats.shape[1] + INT_WIDTH * ints.shape[1] + 1)
     out = np.empty(size, dtype=np.uint8)
     used = _write_rows(out, prefix, starts, ends, floats, ints, order, _POW10)
     if used >= 0:
-        return out[:used].tobytes()
+        return out[:used]
     return _rows_slow(floats, ints, order, prefix, starts, ends)
 
 

@@ -341,3 +341,28 @@ def test_a_replayed_mcap_reads_with_mcaps_own_reader_and_decoder(tmp_path):
         t: len(rec) for t in ("/imu/data_raw", "/imu/mag", "/imu/data", "/tf", "/imu/truth")
     }
     np.testing.assert_array_equal(np.array(quats), est.quat)
+
+
+@pytest.mark.parametrize("samples", [1, 7, 333, 5000])
+@pytest.mark.parametrize("ending", ["\n", "\r\n", ""])
+def test_chunks_of_any_size_read_the_same_rows(tmp_path, monkeypatch, samples, ending):
+    from replay.formats import csv as rcsv
+    from replay.formats.align import concat
+
+    monkeypatch.setattr(rcsv, "_BLOCK_BYTES", 1000)  # many reads a chunk, rows cut across reads
+    _, log = _csv_log(tmp_path, seconds=8)
+    lines = log.read_text().splitlines()
+    log.write_bytes(("\r\n" if ending == "\r\n" else "\n").join(lines).encode() + ending.encode())
+    chunks = list(formats.iter_read(log, samples=samples))
+    assert all(len(c) == samples for c in chunks[:-1]) and 0 < len(chunks[-1]) <= samples
+    whole = concat(chunks)
+    careful = read_csv(log)
+    for name in ("t", "gyr", "acc", "mag", "quat", "gyro_bias"):
+        np.testing.assert_array_equal(getattr(whole, name), getattr(careful, name), err_msg=name)
+    # Each chunk's row text is its rows, without line ends.
+    text = [
+        bytes(c.meta["csv_rows"].text[a:b])
+        for c in chunks
+        for a, b in zip(c.meta["csv_rows"].starts, c.meta["csv_rows"].ends, strict=True)
+    ]
+    assert [t.decode() for t in text] == lines[1:]
