@@ -42,8 +42,10 @@ class Aligner:
             return
         old_t, old_v = self._mag if stream == "mag" else self._truth
         merged = (np.concatenate([old_t, t_ns]), np.concatenate([old_v, values]))
-        order = np.argsort(merged[0], kind="stable")
-        merged = (merged[0][order], merged[1][order])
+        in_order = (not old_t.size or old_t[-1] <= t_ns[0]) and bool(np.all(t_ns[1:] >= t_ns[:-1]))
+        if not in_order:  # (a stable sort of a sorted batch would change nothing)
+            order = np.argsort(merged[0], kind="stable")
+            merged = (merged[0][order], merged[1][order])
         if stream == "mag":
             self._mag = merged
         else:

@@ -261,7 +261,10 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
                         channels[parsed[1]] = (parsed[2], schemas.get(parsed[3], ""))
                 messages = table[ops == 0x05]
                 count += len(messages)
-                for channel_id in np.unique(messages[:, 3]):
+                ids = messages[:, 3]
+                # Mostly one channel a chunk (our writer's batches): no sort for that.
+                one = ids.size and ids[0] == ids[-1] and np.all(ids == ids[0])
+                for channel_id in ids[:1] if one else np.unique(ids):
                     topic, schema = channels[int(channel_id)]
                     if wanted is None or wanted(topic):
                         t, payloads = mcap_bulk.message_rows(
@@ -281,22 +284,26 @@ def list_topics(path: str | os.PathLike[str]) -> dict[str, str]:
     return {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
 
 
-def decode_batch(typename: str, payloads) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def decode_batch(
+    typename: str, payloads, fields: tuple[str, ...] | None = None
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Stamps (N,) int64 ns and float fields of same-type messages, vectorised where the bytes
     allow it (one layout for the whole batch), else message by message through rosbags.
-    `payloads` is an (N, L) uint8 array or a list of bytes."""
+    `payloads` is an (N, L) uint8 array or a list of bytes; `fields` limits the float fields
+    decoded (all of them by default)."""
     if isinstance(payloads, np.ndarray):
         if payloads.shape[0]:
             layout = ros_cdr.layout_of(typename, payloads[0].tobytes())
             if layout is not None and layout.size == payloads.shape[1]:
-                return layout.decode(payloads)
+                return layout.decode(payloads, fields)
         payloads = [row.tobytes() for row in payloads]
     if payloads:
         layout = ros_cdr.layout_of(typename, payloads[0])
         if layout is not None and min(map(len, payloads)) == max(map(len, payloads)) == layout.size:
             rows = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(-1, layout.size)
-            return layout.decode(rows)
-    return _decode_slow(typename, payloads)
+            return layout.decode(rows, fields)
+    t, values = _decode_slow(typename, payloads)
+    return t, values if fields is None else {k: values[k] for k in fields}
 
 
 def _decode_slow(typename: str, payloads: list[bytes]):
@@ -358,6 +365,14 @@ def pick_topic(path: str, topics: dict[str, str], typename: str, preferred: str,
     )
 
 
+# The float fields a Recording is made of, per stream (the covariances are not read).
+_NEEDED = {
+    "imu": ("angular_velocity", "linear_acceleration"),
+    "mag": ("magnetic_field",),
+    "truth": ("quat",),
+}
+
+
 def read_mcap(
     path: str | os.PathLike[str], topic: str | None = None, mag_topic: str | None = None
 ) -> Recording:
@@ -396,7 +411,7 @@ def iter_mcap(
     count = 0
     for tp, _, _, payloads in _messages(path, wanted=kinds.__contains__):
         stream, typename = kinds[tp]
-        t_ns, v = decode_batch(typename, payloads)
+        t_ns, v = decode_batch(typename, payloads, _NEEDED[stream])
         if stream == "imu":
             aligner.add("imu", t_ns, v["angular_velocity"], v["linear_acceleration"])
             count += t_ns.size

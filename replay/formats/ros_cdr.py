@@ -126,9 +126,12 @@ class Layout:
             strides=(stride, np.dtype(dtype).itemsize),
         )  # fmt: skip
 
-    def decode(self, rows: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """int64 ns stamps (N,) and each float field (N, count) from `(N, size)` uint8 messages
-        (any row stride: a strided view into a decompressed MCAP chunk is read in place)."""
+    def decode(
+        self, rows: np.ndarray, fields: tuple[str, ...] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """int64 ns stamps (N,) and each float field (N, count), or those in `fields`, from
+        `(N, size)` uint8 messages (any row stride: a strided view into a decompressed MCAP
+        chunk is read in place)."""
 
         def field(offset, count, dtype):
             return rows[:, offset : offset + count * np.dtype(dtype).itemsize].view(dtype)
@@ -137,6 +140,8 @@ class Layout:
         nsec = field(self.stamp + 4, 1, "<u4")[:, 0].astype(np.int64)
         values = {}
         for name, (offset, count) in self.floats.items():
+            if fields is not None and name not in fields:
+                continue
             v = np.ascontiguousarray(field(offset, count, "<f8"), dtype=np.float64)
             values[name] = _from_ros(v) if name == "quat" else v
         return sec * 1_000_000_000 + nsec, values

@@ -159,7 +159,10 @@ def _decode(reader, typename: str, segments: list) -> tuple[np.ndarray, dict[str
         datas = segments[0][1] if len(segments) == 1 else [d for _, ds in segments for d in ds]
         if not all(type(d) is bytes for d in datas):
             datas = [bytes(d) for d in datas]
-        return decode_batch(typename, datas)
+        wanted = (
+            ("angular_velocity", "linear_acceleration") if typename == IMU else ("magnetic_field",)
+        )
+        return decode_batch(typename, datas, wanted)
     n = sum(len(ds) for _, ds in segments)
     t = np.empty(n, dtype=np.int64)
     out: dict[str, list] = {}
