@@ -165,17 +165,21 @@ class BulkWriter:
         if n == 0:
             return
         record = _MESSAGE_HEAD + size
-        rows_per_chunk = max(1, self._chunk_bytes // record)
-        for start in range(0, n, rows_per_chunk):
-            stop = min(start + rows_per_chunk, n)
+        start = 0
+        while start < n:
+            # As many records as the chunk under way has room for: most chunks are then one
+            # batch of records, compressed as they are, without joining pieces.
+            room = max(1, (self._chunk_bytes - self._pending_bytes) // record)
+            stop = min(start + room, n)
             buf = self._message_records(channel_id, log_time[start:stop], size)
             fill(buf, _MESSAGE_HEAD, record, start, stop)
             self._pending.append(buf)
             self._pending_bytes += buf.size
             self._pending_times[0] = min(self._pending_times[0], int(log_time[start:stop].min()))
             self._pending_times[1] = max(self._pending_times[1], int(log_time[start:stop].max()))
-            if self._pending_bytes >= self._chunk_bytes:
+            if self._pending_bytes + record > self._chunk_bytes:
                 self.flush_chunk()
+            start = stop
         self._counts[channel_id] += n
 
     def _message_records(self, channel_id: int, log_time: np.ndarray, size: int) -> np.ndarray:

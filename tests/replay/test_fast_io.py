@@ -200,8 +200,8 @@ def test_a_failure_mid_way_leaves_every_chunk_before_it_readable(
             threads=threads, progress=False,
         )  # fmt: skip
     back = formats.read(out)
-    done = 3 * (len(rec) // 6)
-    assert len(back) == done  # the three chunks before the failure, whole
+    done = sum(seen[:3])
+    assert len(back) == done > 0  # the three chunks before the failure, whole
     np.testing.assert_array_equal(back.gyr, rec.gyr[:done])
 
 
