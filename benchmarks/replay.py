@@ -1,6 +1,6 @@
 """End-to-end replay cost per format: read a log, estimate, write the estimates, against the filter alone.
 
-    python benchmarks/replay.py [--minutes 60] [--rate 1000] [--formats csv,mcap,rosbag]
+    python benchmarks/replay.py [--minutes 60] [--rate 1000] [--formats csv,mcap,rosbag] [--repeat 3]
 
 The log is a 1 kHz synthetic recording (a minute of `slow-rotation`, repeated) of the given length,
 written once per format outside the timing. Then, per format, in one process: reading alone
@@ -80,6 +80,7 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=60.0, help="log length (default 60)")
     parser.add_argument("--rate", type=float, default=1000.0, help="sample rate Hz (default 1000)")
     parser.add_argument("--formats", default="csv,mcap,rosbag", help="comma-separated formats")
+    parser.add_argument("--repeat", type=int, default=1, help="best of this many (default 1)")
     args = parser.parse_args()
     console = Console()
     rec = make_log(args.minutes, args.rate)
@@ -107,29 +108,35 @@ def main() -> None:
                     formats.write(src, rec)
             out = Path(tmp) / ("out.csv" if name == "csv" else "out.mcap")
             # The stages alone, for the breakdown: reading (chunk by chunk), then writing the
-            # chunks and their estimates (read and computed outside the timing).
-            t0 = time.perf_counter()
-            count = sum(len(chunk) for chunk in formats.iter_read(src))
-            t1 = time.perf_counter()
+            # chunks and their estimates (read and computed outside the timing). Each timing is
+            # the best of --repeat, like the filter's.
+            read_s = write_s = replay_s = float("inf")
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                count = sum(len(chunk) for chunk in formats.iter_read(src))
+                read_s = min(read_s, time.perf_counter() - t0)
             chunks = list(formats.iter_read(src))
             f = OrientationFilter()
             estimates = [f.update(c.t, c.gyr, c.acc, c.mag) for c in chunks]
-            t2 = time.perf_counter()
-            with formats.open_writer(out) as writer:
-                for chunk, est in zip(chunks, estimates, strict=True):
-                    writer.write(chunk, est)
-            t3 = time.perf_counter()
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                with formats.open_writer(out) as writer:
+                    for chunk, est in zip(chunks, estimates, strict=True):
+                        writer.write(chunk, est)
+                write_s = min(write_s, time.perf_counter() - t0)
+                os.remove(out)
             del chunks, estimates
-            os.remove(out)
-            t4 = time.perf_counter()
-            replay = runner.replay_log(str(src), output=str(out), progress=False)
-            t5 = time.perf_counter()
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                replay = runner.replay_log(str(src), output=str(out), progress=False)
+                replay_s = min(replay_s, time.perf_counter() - t0)
+                os.remove(out)
             assert count == replay.samples == n
-            ratio = (t5 - t4) / filter_s
+            ratio = replay_s / filter_s
             style = "green" if ratio <= 3 else "red"
             table.add_row(
-                name, f"{t1 - t0:.2f}", f"{t3 - t2:.2f}", f"{t5 - t4:.2f}",
-                f"{n / (t5 - t4) / 1e6:.2f}", f"[{style}]{ratio:.1f}x[/{style}]",
+                name, f"{read_s:.2f}", f"{write_s:.2f}", f"{replay_s:.2f}",
+                f"{n / replay_s / 1e6:.2f}", f"[{style}]{ratio:.1f}x[/{style}]",
             )  # fmt: skip
     console.print(table)
     console.print("target: total <= 3x the filter alone, for each format")
