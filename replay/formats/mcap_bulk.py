@@ -56,6 +56,8 @@ def _pack(compression: str, level: int, data: np.ndarray) -> tuple[bytes, int]:
 
 
 _POOLS: dict[int, object] = {}
+# A forked process (`orient replay --jobs`) has none of its parent's threads: new pools there.
+os.register_at_fork(after_in_child=_POOLS.clear)
 
 
 def _pool(workers: int):

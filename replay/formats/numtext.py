@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 
 import numpy as np
 from numba import njit
@@ -344,6 +345,8 @@ def row_parts(
 
 _MIN_SPLIT = 4096
 _POOLS: dict[int, object] = {}
+# A forked process (`orient replay --jobs`) has none of its parent's threads: new pools there.
+os.register_at_fork(after_in_child=_POOLS.clear)
 
 
 def _pool(workers: int):

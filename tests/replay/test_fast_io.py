@@ -366,3 +366,30 @@ def test_chunks_of_any_size_read_the_same_rows(tmp_path, monkeypatch, samples, e
         for a, b in zip(c.meta["csv_rows"].starts, c.meta["csv_rows"].ends, strict=True)
     ]
     assert [t.decode() for t in text] == lines[1:]
+
+
+def _format_and_compress_in_threads(path: str) -> None:
+    from replay.formats.mcap import McapWriter
+
+    rows = np.random.default_rng(0).standard_normal((20_000, 3))
+    assert len(numtext.rows([rows], workers=2).splitlines()) == 20_000
+    t_ns = np.arange(5000, dtype=np.int64) * 1_000_000
+    with McapWriter(path, chunk_bytes=1 << 14, workers=2) as w:
+        w.write_raw(t_ns, rows[:5000], rows[:5000] + 9.8)
+
+
+def test_the_thread_pools_work_in_a_forked_process(tmp_path):
+    import multiprocessing
+
+    _format_and_compress_in_threads(str(tmp_path / "parent.mcap"))  # the parent's pools exist
+    child = multiprocessing.get_context("fork").Process(
+        target=_format_and_compress_in_threads, args=(str(tmp_path / "child.mcap"),)
+    )
+    child.start()
+    try:
+        child.join(timeout=60)
+        assert child.exitcode == 0  # None: it hung on a pool whose threads stayed in the parent
+    finally:
+        if child.is_alive():
+            child.kill()
+    assert len(formats.read(tmp_path / "child.mcap")) == 5000
