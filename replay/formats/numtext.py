@@ -67,9 +67,10 @@ def _scaled(a, k, pow10):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _digits(a, n, pow10):
-    """(D, e10): a ~ D * 10^(e10 - n + 1) with D of exactly n digits, the nearest such."""
-    _, e2 = math.frexp(a)  # a = m 2^e2, m in [0.5, 1): log10(a) within 0.302 below e2 log10(2)
+def _digits(a, e2, n, pow10):
+    """(D, e10): a ~ D * 10^(e10 - n + 1) with D of exactly n digits, the nearest such; e2 is
+    frexp's exponent of a (a = m 2^e2, m in [0.5, 1)), so log10(a) is within 0.302 below
+    e2 log10(2)."""
     e10 = math.floor((e2 - 1) * 0.30102999566398120)
     if a >= _TENS[e10 + 1 + _TENS_BIAS]:
         e10 += 1  # (an estimate: the loop below corrects a miss by one)
@@ -147,7 +148,7 @@ _NAN, _INF, _ZERO, _WHOLE, _UNSUPPORTED = 0, 1, 2, 3, 4
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _decimal(x, pow10):
+def _decimal(x, bits, pow10):
     """(kind, negative, D, e10): x = ±D * 10^(e10 - n + 1) with n = kind digits (15 or 17), or a
     special kind. Pure arithmetic, so a loop of these overlaps its iterations."""
     if x != x:
@@ -162,7 +163,8 @@ def _decimal(x, pow10):
         return _UNSUPPORTED, neg, np.int64(0), 0
     if a == math.floor(a):  # a whole number (a flag, a count): its digits and ".0"
         return _WHOLE, neg, np.int64(a), 0
-    d, e10 = _digits(a, 17, pow10)
+    e2 = ((bits >> 52) & 0x7FF) - 1022  # frexp's exponent, from the float's own bits
+    d, e10 = _digits(a, e2, 17, pow10)
     k = 14 - e10
     if 0 <= k <= 22:  # 15 digits (rounded from the 17) when they read back the same
         d15 = (d + 50) // 100
@@ -195,6 +197,14 @@ def _put_decimal(out, pos, kind, neg, d, e10, digits):
         out[pos], out[pos + 1] = 46, 48
         return pos + 2
     n = kind
+    if -4 <= e10 < 0:  # 0.000ddd: the digits go straight to their place
+        out[pos], out[pos + 1], out[pos + 2], out[pos + 3], out[pos + 4] = 48, 46, 48, 48, 48
+        pos += 1 - e10
+        _digit_text(d, n, out[pos : pos + n])
+        pos += n
+        while out[pos - 1] == 48:  # drop trailing zeros (the first digit is not one)
+            pos -= 1
+        return pos
     _digit_text(d, n, digits)
     while n > 1 and digits[n - 1] == 48:  # drop trailing zeros
         n -= 1
@@ -251,9 +261,10 @@ def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
     negs = np.empty((n, m), dtype=np.bool_)
     ds = np.empty((n, m), dtype=np.int64)
     es = np.empty((n, m), dtype=np.int16)
+    bits = floats.view(np.int64)
     for i in range(n):
         for j in range(m):
-            kind, neg, d, e10 = _decimal(floats[i, j], pow10)
+            kind, neg, d, e10 = _decimal(floats[i, j], bits[i, j], pow10)
             if kind == _UNSUPPORTED:
                 return -1 - i
             kinds[i, j], negs[i, j], ds[i, j], es[i, j] = kind, neg, d, e10
