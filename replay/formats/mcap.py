@@ -144,7 +144,7 @@ class McapWriter:
 
 # zstd level of `orient replay -o x.mcap`: an estimates file is ~1 kB a sample before compression,
 # and compressing it is most of the writing. Level -3 compresses ~1.3x faster than level 1 for a
-# file ~12% larger (measured on a 1 kHz replay, benchmarks/replay.py); any zstd reader reads it.
+# file ~13% larger (measured on a 1 kHz replay, benchmarks/replay.py); any zstd reader reads it.
 ESTIMATES_LEVEL = -3
 
 
