@@ -120,7 +120,6 @@ def _rows(reader, wanted: list) -> Iterator[tuple[object, list]]:
         marks = ",".join("?" for _ in ids)
         db = sqlite3.connect(Path(storage.path).absolute().as_uri() + "?mode=ro", uri=True)
         try:
-            db.execute("PRAGMA mmap_size = 1099511627776")  # read pages mapped, not copied
             if len(ids) == 1:
                 ((cid, conn),) = ids.items()
                 rows = db.execute(
