@@ -107,10 +107,13 @@ class Trace:
     @classmethod
     def of(cls, rec: Recording, est: OrientationEstimate, step: int) -> Trace:
         pick = slice(None, None, max(1, step))
+
+        def thin(a):  # a copy: a strided view would keep the whole chunk alive till the end
+            return None if a is None else a[pick].copy()
+
         return cls(
-            rec.t[pick], est.quat[pick], est.gyro_bias[pick], est.attitude_std[pick],
-            None if rec.quat is None else rec.quat[pick],
-            None if rec.gyro_bias is None else rec.gyro_bias[pick],
+            thin(rec.t), thin(est.quat), thin(est.gyro_bias), thin(est.attitude_std),
+            thin(rec.quat), thin(rec.gyro_bias),
         )  # fmt: skip
 
     @classmethod

@@ -393,3 +393,14 @@ def test_the_thread_pools_work_in_a_forked_process(tmp_path):
         if child.is_alive():
             child.kill()
     assert len(formats.read(tmp_path / "child.mcap")) == 5000
+
+
+def test_the_plot_trace_keeps_copies_not_views_of_each_chunk():
+    # A strided view would keep every chunk's arrays alive to the end: memory growing with the log.
+    rec = synthetic.generate("slow-rotation", seed=11, duration_s=5)
+    est = _sequential_estimate(rec)
+    trace = runner.Trace.of(rec, est, 4)
+    for got, whole in ((trace.t, rec.t), (trace.quat, est.quat), (trace.std, est.attitude_std),
+                       (trace.truth, rec.quat)):  # fmt: skip
+        assert not np.shares_memory(got, whole)
+        np.testing.assert_array_equal(got, whole[::4])
