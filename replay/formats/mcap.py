@@ -59,9 +59,19 @@ class McapWriter:
     after the last flush.
     """
 
-    def __init__(self, path: str | os.PathLike[str], chunk_bytes: int = 1 << 20) -> None:
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        chunk_bytes: int = 1 << 20,
+        compression: str = "zstd",
+        level: int = 1,
+        workers: int = 0,
+    ) -> None:
         self.path = os.fspath(path)
-        self._writer = mcap_bulk.BulkWriter(self.path, "ros2", "orient-imu", chunk_bytes)
+        self._writer = mcap_bulk.BulkWriter(
+            self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
+            workers=workers,
+        )  # fmt: skip
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._layouts = {
@@ -85,8 +95,7 @@ class McapWriter:
         return self._channels[topic]
 
     def _put(self, topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray]) -> None:
-        rows = self._layouts[topic].encode(t_ns, values)
-        self._writer.add_messages(self._channel(topic), t_ns, rows)
+        self._writer.add_encoded(self._channel(topic), t_ns, self._layouts[topic], values)
 
     def write_raw(self, t_ns, gyr, acc, mag=None, truth_quat=None) -> None:
         """Raw samples: t_ns (N,) int64, gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT."""
@@ -133,12 +142,20 @@ class McapWriter:
         self.close()
 
 
+# zstd level of `orient replay -o x.mcap`: an estimates file is ~1 kB a sample before compression,
+# and compressing it is most of the writing. Level -3 compresses ~1.3x faster than level 1 for a
+# file ~13% larger (measured on a 1 kHz replay, benchmarks/replay.py); any zstd reader reads it.
+ESTIMATES_LEVEL = -3
+
+
 class EstimatesMcapWriter:
     """Raw samples and estimates a chunk at a time, flushed after each: a crash mid-way leaves a
     file readable up to the last chunk written."""
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        self._writer = McapWriter(path)
+    def __init__(
+        self, path: str | os.PathLike[str], level: int = ESTIMATES_LEVEL, workers: int = 2
+    ) -> None:
+        self._writer = McapWriter(path, level=level, workers=workers)
 
     def write(self, recording: Recording, estimate) -> None:
         t_ns = _t_ns(recording)
@@ -244,7 +261,10 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
                         channels[parsed[1]] = (parsed[2], schemas.get(parsed[3], ""))
                 messages = table[ops == 0x05]
                 count += len(messages)
-                for channel_id in np.unique(messages[:, 3]):
+                ids = messages[:, 3]
+                # Mostly one channel a chunk (our writer's batches): no sort for that.
+                one = ids.size and ids[0] == ids[-1] and np.all(ids == ids[0])
+                for channel_id in ids[:1] if one else np.unique(ids):
                     topic, schema = channels[int(channel_id)]
                     if wanted is None or wanted(topic):
                         t, payloads = mcap_bulk.message_rows(
@@ -264,22 +284,26 @@ def list_topics(path: str | os.PathLike[str]) -> dict[str, str]:
     return {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
 
 
-def decode_batch(typename: str, payloads) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def decode_batch(
+    typename: str, payloads, fields: tuple[str, ...] | None = None
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Stamps (N,) int64 ns and float fields of same-type messages, vectorised where the bytes
     allow it (one layout for the whole batch), else message by message through rosbags.
-    `payloads` is an (N, L) uint8 array or a list of bytes."""
+    `payloads` is an (N, L) uint8 array or a list of bytes; `fields` limits the float fields
+    decoded (all of them by default)."""
     if isinstance(payloads, np.ndarray):
         if payloads.shape[0]:
             layout = ros_cdr.layout_of(typename, payloads[0].tobytes())
             if layout is not None and layout.size == payloads.shape[1]:
-                return layout.decode(payloads)
+                return layout.decode(payloads, fields)
         payloads = [row.tobytes() for row in payloads]
     if payloads:
         layout = ros_cdr.layout_of(typename, payloads[0])
-        if layout is not None and all(len(p) == layout.size for p in payloads):
+        if layout is not None and min(map(len, payloads)) == max(map(len, payloads)) == layout.size:
             rows = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(-1, layout.size)
-            return layout.decode(rows)
-    return _decode_slow(typename, payloads)
+            return layout.decode(rows, fields)
+    t, values = _decode_slow(typename, payloads)
+    return t, values if fields is None else {k: values[k] for k in fields}
 
 
 def _decode_slow(typename: str, payloads: list[bytes]):
@@ -341,6 +365,14 @@ def pick_topic(path: str, topics: dict[str, str], typename: str, preferred: str,
     )
 
 
+# The float fields a Recording is made of, per stream (the covariances are not read).
+_NEEDED = {
+    "imu": ("angular_velocity", "linear_acceleration"),
+    "mag": ("magnetic_field",),
+    "truth": ("quat",),
+}
+
+
 def read_mcap(
     path: str | os.PathLike[str], topic: str | None = None, mag_topic: str | None = None
 ) -> Recording:
@@ -379,7 +411,7 @@ def iter_mcap(
     count = 0
     for tp, _, _, payloads in _messages(path, wanted=kinds.__contains__):
         stream, typename = kinds[tp]
-        t_ns, v = decode_batch(typename, payloads)
+        t_ns, v = decode_batch(typename, payloads, _NEEDED[stream])
         if stream == "imu":
             aligner.add("imu", t_ns, v["angular_velocity"], v["linear_acceleration"])
             count += t_ns.size

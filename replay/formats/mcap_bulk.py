@@ -10,7 +10,9 @@ the tests. Message index records are not written (they are optional; readers use
 
 from __future__ import annotations
 
+import collections
 import os
+import struct
 import zlib
 
 import numpy as np
@@ -33,6 +35,50 @@ MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_HEAD = 1 + 8 + 2 + 4 + 8 + 8  # opcode, record length, channel, sequence, log, publish
 
 
+COMPRESSIONS = ("zstd", "lz4", "")
+
+
+def _compress(compression: str, level: int, data: np.ndarray) -> bytes:
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.ZstdCompressor(level=level).compress(data)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.compress(data)
+    return data.tobytes()
+
+
+def _pack(compression: str, level: int, data: np.ndarray) -> tuple[bytes, int]:
+    """A chunk's compressed bytes and the CRC-32 of its records (both release the GIL)."""
+    return _compress(compression, level, data), crc32(data)
+
+
+_POOLS: dict[int, object] = {}
+# A forked process (`orient replay --jobs`) has none of its parent's threads: new pools there.
+os.register_at_fork(after_in_child=_POOLS.clear)
+
+
+def _pool(workers: int):
+    from concurrent.futures import ThreadPoolExecutor
+
+    if workers not in _POOLS:
+        _POOLS[workers] = ThreadPoolExecutor(workers, thread_name_prefix="mcap-chunks")
+    return _POOLS[workers]
+
+
+def crc32(data, value: int = 0) -> int:
+    """zlib's CRC-32 of `data`; ISA-L's (the same value, ~10x faster) when python-isal is there."""
+    return _crc32(data, value)
+
+
+try:
+    from isal.isal_zlib import crc32 as _crc32
+except ImportError:  # pragma: no cover - isal is a dependency; zlib is the same function
+    _crc32 = zlib.crc32
+
+
 def _records(*items) -> bytes:
     builder = RecordBuilder()
     for item in items:
@@ -44,8 +90,23 @@ class BulkWriter:
     """Writes an MCAP file from batches of same-size messages; chunks of about `chunk_bytes`."""
 
     def __init__(
-        self, path: str | os.PathLike[str], profile: str, library: str, chunk_bytes: int = 1 << 20
+        self,
+        path: str | os.PathLike[str],
+        profile: str,
+        library: str,
+        chunk_bytes: int = 1 << 20,
+        compression: str = "zstd",
+        level: int = 1,
+        workers: int = 0,
     ):
+        if compression not in COMPRESSIONS:
+            raise ValueError(
+                f"MCAP chunk compression must be one of {COMPRESSIONS}, got {compression!r}"
+            )
+        self._compression = compression
+        self._level = level  # zstd's: 1 is its fast default, negative levels faster still
+        self._workers = workers  # threads compressing chunks (0: in the caller's thread)
+        self._inflight: collections.deque = collections.deque()
         self._file = open(path, "wb")  # closed in finish()
         self._file.write(MAGIC + _records(Header(profile=profile, library=library)))
         self._chunk_bytes = chunk_bytes
@@ -60,12 +121,14 @@ class BulkWriter:
         self._times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+        self._drain()  # records in the order the sequential writer puts them
         schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
         self._schemas.append(schema)
         self._file.write(_records(schema))
         return schema.id
 
     def add_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        self._drain()
         channel = Channel(
             id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
             schema_id=schema_id, metadata={},
@@ -78,29 +141,55 @@ class BulkWriter:
 
     def add_messages(self, channel_id: int, log_time: np.ndarray, payloads: np.ndarray) -> None:
         """`payloads` (N, L) uint8 messages of one channel stamped `log_time` (N,) int64 ns."""
-        n, size = payloads.shape
+        size = payloads.shape[1]
+
+        def fill(buf, start, stride, lo, hi):
+            rows = np.ndarray(
+                (hi - lo, size), np.uint8, buffer=buf, offset=start, strides=(stride, 1)
+            )
+            rows[:] = payloads[lo:hi]
+
+        self._add(channel_id, np.asarray(log_time, dtype=np.int64), size, fill)
+
+    def add_encoded(self, channel_id: int, log_time: np.ndarray, layout, values: dict) -> None:
+        """Messages encoded by `layout` (a `ros_cdr.Layout`) from `values` straight into the
+        chunk's records: the same bytes as `add_messages(layout.encode(...))`, one copy fewer."""
+        log_time = np.asarray(log_time, dtype=np.int64)
+
+        def fill(buf, start, stride, lo, hi):
+            part = {k: v if np.ndim(v) < 2 else v[lo:hi] for k, v in values.items()}
+            layout.encode_into(buf, start, stride, log_time[lo:hi], part)
+
+        self._add(channel_id, log_time, layout.size, fill)
+
+    def _add(self, channel_id: int, log_time: np.ndarray, size: int, fill) -> None:
+        n = log_time.shape[0]
         if n == 0:
             return
-        rows_per_chunk = max(1, self._chunk_bytes // (_MESSAGE_HEAD + size))
-        for start in range(0, n, rows_per_chunk):
-            stop = min(start + rows_per_chunk, n)
-            self._pending.append(
-                self._message_records(channel_id, log_time[start:stop], payloads[start:stop])
-            )
-            self._pending_bytes += (stop - start) * (_MESSAGE_HEAD + size)
+        record = _MESSAGE_HEAD + size
+        start = 0
+        while start < n:
+            # As many records as the chunk under way has room for: most chunks are then one
+            # batch of records, compressed as they are, without joining pieces.
+            room = max(1, (self._chunk_bytes - self._pending_bytes) // record)
+            stop = min(start + room, n)
+            buf = self._message_records(channel_id, log_time[start:stop], size)
+            fill(buf, _MESSAGE_HEAD, record, start, stop)
+            self._pending.append(buf)
+            self._pending_bytes += buf.size
             self._pending_times[0] = min(self._pending_times[0], int(log_time[start:stop].min()))
             self._pending_times[1] = max(self._pending_times[1], int(log_time[start:stop].max()))
-            if self._pending_bytes >= self._chunk_bytes:
+            if self._pending_bytes + record > self._chunk_bytes:
                 self.flush_chunk()
+            start = stop
         self._counts[channel_id] += n
 
-    def _message_records(
-        self, channel_id: int, log_time: np.ndarray, payloads: np.ndarray
-    ) -> bytes:
-        n, size = payloads.shape
+    def _message_records(self, channel_id: int, log_time: np.ndarray, size: int) -> np.ndarray:
+        """Message records with their heads filled, as flat uint8; the data is the caller's."""
+        n = log_time.shape[0]
         record = np.dtype(
             [("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
-             ("log_time", "<u8"), ("publish_time", "<u8"), ("data", "u1", (size,))]
+             ("log_time", "<u8"), ("publish_time", "<u8"), ("data", f"V{size}")]
         )  # fmt: skip
         out = np.empty(n, dtype=record)
         out["op"] = int(Opcode.MESSAGE)
@@ -111,45 +200,78 @@ class BulkWriter:
         self._sequence[channel_id] = seq + n
         out["log_time"] = log_time
         out["publish_time"] = log_time
-        out["data"] = payloads
-        return out.tobytes()
+        return out.view(np.uint8).reshape(-1)
 
     def flush_chunk(self) -> None:
-        """Write what is pending as one compressed chunk (a reader can stop after any chunk)."""
+        """Make what is pending one compressed chunk (a reader can stop after any chunk). With
+        `workers`, chunks are compressed in that many threads and written in order as they
+        finish; `sync` and `finish` wait for them all."""
         if not self._pending:
             return
-        import zstandard
-
-        data = b"".join(self._pending)
-        compressed = zstandard.ZstdCompressor(level=1).compress(data)
+        data = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
         start, end = self._pending_times
+        self._pending, self._pending_bytes = [], 0
+        self._pending_times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
+        if not self._workers:
+            self._emit(*_pack(self._compression, self._level, data), data.size, start, end)
+            return
+        job = _pool(self._workers).submit(_pack, self._compression, self._level, data)
+        self._inflight.append((job, data.size, start, end))
+        while self._inflight and (
+            self._inflight[0][0].done() or len(self._inflight) > 2 * self._workers
+        ):
+            self._write_next()
+
+    def _write_next(self) -> None:
+        job, size, start, end = self._inflight.popleft()
+        self._emit(*job.result(), size, start, end)
+
+    def _drain(self) -> None:
+        """Write every chunk still being compressed, in order."""
+        while self._inflight:
+            self._write_next()
+
+    def _emit(self, compressed: bytes, crc: int, size: int, start: int, end: int) -> None:
         chunk = Chunk(
-            compression="zstd", data=compressed, message_start_time=start, message_end_time=end,
-            uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data),
+            compression=self._compression, data=compressed, message_start_time=start,
+            message_end_time=end, uncompressed_crc=crc, uncompressed_size=size,
         )  # fmt: skip
         offset = self._file.tell()
-        encoded = _records(chunk)
-        self._file.write(encoded)
+        length = self._write_chunk(chunk)
         self._chunk_indexes.append(
             ChunkIndex(
                 message_start_time=start, message_end_time=end, chunk_start_offset=offset,
-                chunk_length=len(encoded), message_index_offsets={}, message_index_length=0,
-                compression="zstd", compressed_size=len(compressed), uncompressed_size=len(data),
+                chunk_length=length, message_index_offsets={}, message_index_length=0,
+                compression=self._compression, compressed_size=len(compressed),
+                uncompressed_size=size,
             )
         )  # fmt: skip
         self._times = [min(self._times[0], start), max(self._times[1], end)]
-        self._pending, self._pending_bytes = [], 0
-        self._pending_times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
+
+    def _write_chunk(self, chunk: Chunk) -> int:
+        """The Chunk record, as `Chunk.write` lays it out, without copying the data; its length."""
+        name = chunk.compression.encode()
+        body = 8 + 8 + 8 + 4 + 4 + len(name) + 8 + len(chunk.data)
+        head = struct.pack(
+            f"<BQQQQII{len(name)}sQ", int(Opcode.CHUNK), body, chunk.message_start_time,
+            chunk.message_end_time, chunk.uncompressed_size, chunk.uncompressed_crc, len(name),
+            name, len(chunk.data),
+        )  # fmt: skip
+        self._file.write(head)
+        self._file.write(chunk.data)
+        return len(head) + len(chunk.data)
 
     def sync(self) -> None:
         """Finish the pending chunk and push the file to the disk."""
         self.flush_chunk()
+        self._drain()
         self._file.flush()
         os.fsync(self._file.fileno())
 
     def abandon(self) -> None:
         """Close the file as it is, after a write error: chunks already written stay readable."""
         self._pending, self._pending_bytes = [], 0
+        self._inflight.clear()
         if not self._file.closed:
             try:
                 self._file.close()
@@ -161,6 +283,7 @@ class BulkWriter:
         if self._file.closed:
             return
         self.flush_chunk()
+        self._drain()
         self._file.write(_records(DataEnd(data_section_crc=0)))
         summary_start = self._file.tell()
         count = sum(self._counts.values())
@@ -213,7 +336,7 @@ class BulkWriter:
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _walk(buf, out):
     """Records of a decompressed chunk: out[k] = (opcode, start of body, body length, channel,
     log time); returns how many. Channel and time are filled for messages only."""
@@ -295,7 +418,7 @@ def message_rows(
         size = int(data_len[0])
         steps = np.diff(data_start)
         if steps.size == 0 or np.all(steps == steps[0]):
-            # Evenly spaced records (one writer's batch): a strided view, copied once.
+            # Evenly spaced records (one writer's batch): a strided view, decoded in place.
             step = int(steps[0]) if steps.size else size
             view = np.lib.stride_tricks.as_strided(
                 buf[data_start[0] :],
@@ -303,7 +426,7 @@ def message_rows(
                 strides=(step, 1),
                 writeable=False,
             )
-            return table[:, 4], view.copy()
+            return table[:, 4], view
         idx = data_start[:, None] + np.arange(size)[None, :]
         return table[:, 4], buf[idx]
     return table[:, 4], [

@@ -11,6 +11,7 @@ ROS stores quaternions `x, y, z, w`; here they are converted from and to our `[w
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,25 +98,51 @@ class Layout:
         """`(N, size)` uint8 messages; `values` maps float field names to (N, count) or (count,)."""
         n = t_ns.shape[0]
         out = np.empty((n, self.size), dtype=np.uint8)
-        out[:] = np.frombuffer(self.template, dtype=np.uint8)
+        self.encode_into(out.reshape(-1), 0, self.size, t_ns, values)
+        return out
+
+    def encode_into(
+        self, buf: np.ndarray, start: int, stride: int, t_ns: np.ndarray, values: dict
+    ) -> None:
+        """Write N messages into the flat uint8 array `buf`: message i at `start + i * stride`
+        (so straight into the records of an MCAP chunk, without a copy)."""
+        n = t_ns.shape[0]
+        rows = np.ndarray((n, self.size), np.uint8, buffer=buf, offset=start, strides=(stride, 1))
+        rows[:] = np.frombuffer(self.template, dtype=np.uint8)
         sec, nsec = np.divmod(np.asarray(t_ns, dtype=np.int64), 1_000_000_000)
-        self._view(out, self.stamp, 1, "<i4")[:, 0] = sec
-        self._view(out, self.stamp + 4, 1, "<u4")[:, 0] = nsec
+        self._field(buf, start, stride, n, self.stamp, 1, "<i4")[:, 0] = sec
+        self._field(buf, start, stride, n, self.stamp + 4, 1, "<u4")[:, 0] = nsec
         for name, value in values.items():
             offset, count = self.floats[name]
             value = np.asarray(value, dtype=np.float64)
             if name == "quat":
                 value = _to_ros(value)
-            self._view(out, offset, count, "<f8")[:] = value
-        return out
+            self._field(buf, start, stride, n, offset, count, "<f8")[:] = value
 
-    def decode(self, rows: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """int64 ns stamps (N,) and each float field (N, count) from `(N, size)` uint8 messages."""
-        sec = self._view(rows, self.stamp, 1, "<i4")[:, 0].astype(np.int64)
-        nsec = self._view(rows, self.stamp + 4, 1, "<u4")[:, 0].astype(np.int64)
+    @staticmethod
+    def _field(buf, start, stride, n, offset, count, dtype) -> np.ndarray:
+        return np.ndarray(
+            (n, count), dtype=dtype, buffer=buf, offset=start + offset,
+            strides=(stride, np.dtype(dtype).itemsize),
+        )  # fmt: skip
+
+    def decode(
+        self, rows: np.ndarray, fields: tuple[str, ...] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """int64 ns stamps (N,) and each float field (N, count), or those in `fields`, from
+        `(N, size)` uint8 messages (any row stride: a strided view into a decompressed MCAP
+        chunk is read in place)."""
+
+        def field(offset, count, dtype):
+            return rows[:, offset : offset + count * np.dtype(dtype).itemsize].view(dtype)
+
+        sec = field(self.stamp, 1, "<i4")[:, 0].astype(np.int64)
+        nsec = field(self.stamp + 4, 1, "<u4")[:, 0].astype(np.int64)
         values = {}
         for name, (offset, count) in self.floats.items():
-            v = self._view(rows, offset, count, "<f8").copy()
+            if fields is not None and name not in fields:
+                continue
+            v = np.ascontiguousarray(field(offset, count, "<f8"), dtype=np.float64)
             values[name] = _from_ros(v) if name == "quat" else v
         return sec * 1_000_000_000 + nsec, values
 
@@ -152,5 +179,10 @@ def layout_of(typename: str, payload: bytes) -> Layout | None:
             pos += 4 + length
         else:
             pos += (-(pos - 4) % 8) + 8 * field[2]
-    layout = Layout.build(fields, strings)
+    layout = _built(typename, tuple(strings.items()))
     return layout if layout.size == len(payload) else None
+
+
+@functools.lru_cache(maxsize=64)
+def _built(typename: str, strings: tuple) -> Layout:
+    return Layout.build(TYPES[typename], dict(strings))

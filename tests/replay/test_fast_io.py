@@ -1,0 +1,406 @@
+"""The fast paths of replay: compiled CSV text, verbatim CSV rows, and the streamed estimates files.
+
+Oracles: Python's own `float` for the text, the input file's bytes for the verbatim copy, the
+careful reader (`read_csv`) and the sequential filter for the estimates.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from estimator import OrientationFilter
+from replay import formats, runner, synthetic
+from replay.formats import numtext
+from replay.formats.csv import read_csv
+
+
+def _cells(text: bytes) -> list[str]:
+    return text.decode().replace("\n", ",").split(",")[:-1]
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return bool(np.all((a.view(np.int64) == b.view(np.int64)) | (np.isnan(a) & np.isnan(b))))
+
+
+def test_floats_read_back_bit_for_bit_at_every_magnitude():
+    rng = np.random.default_rng(7)
+    n = 50_000
+    values = np.concatenate(
+        [
+            rng.standard_normal(n),
+            rng.uniform(-1, 1, n),
+            10.0 ** rng.uniform(-30, 14, n) * rng.choice([-1.0, 1.0], n),
+            np.round(rng.standard_normal(n), 4),
+            np.arange(n) * 0.001,
+            [
+                0.0,
+                -0.0,
+                np.nan,
+                np.inf,
+                -np.inf,
+                0.1,
+                0.30000000000000004,
+                1e-5,
+                9.999999999999999e-5,
+            ],
+            [5e-324, 1e-300, 1e300, 1e14, -2.5e15, 1e-31],  # outside the kernel's range: repr
+        ]
+    )
+    text = numtext.rows([values])
+    back = np.array([float(c) for c in _cells(text)])
+    assert _same_bits(back, values)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=1, max_size=20))
+def test_any_float_reads_back_exactly(values):
+    values = np.array(values, dtype=np.float64)
+    back = np.array([float(c) for c in _cells(numtext.rows([values[:, None]]))])
+    assert _same_bits(back, values)
+
+
+def test_round_values_are_short_like_repr():
+    values = np.array([0.1, 1.5, 2.0, 1e-5, 0.0001, 123456.75, -0.25, 3.0e-8])
+    assert _cells(numtext.rows([values])) == [repr(float(v)) for v in values]
+
+
+def test_ints_bools_and_verbatim_prefixes_in_order():
+    prefix = np.frombuffer(b"a,b\nc,d\n", np.uint8)
+    text = numtext.rows(
+        [np.array([1.5, -2.0]), np.array([-(2**63), 2**63 - 1]), np.array([True, False])],
+        prefix=prefix,
+        starts=np.array([0, 4]),
+        ends=np.array([3, 7]),
+    )
+    assert text == b"a,b,1.5,-9223372036854775808,1\nc,d,-2.0,9223372036854775807,0\n"
+
+
+def _csv_log(tmp_path, seconds=20, **kwargs):
+    rec = synthetic.generate("slow-rotation", seed=5, duration_s=seconds, **kwargs)
+    path = tmp_path / "log.csv"
+    formats.write(path, rec)
+    return rec, path
+
+
+def _sequential_estimate(rec):
+    return OrientationFilter().update(rec.t, rec.gyr, rec.acc, rec.mag)
+
+
+def test_estimates_csv_copies_the_input_rows_verbatim(tmp_path, monkeypatch):
+    rec, log = _csv_log(tmp_path)
+    # Text the writer would never produce: padded digits, CRLF line ends, another column order.
+    lines = log.read_text().splitlines()
+    header = lines[0].split(",")
+    order = [header.index(c) for c in reversed(header)]
+    rows = [",".join(line.split(",")[k] for k in order) for line in lines[1:]]
+    rows = [r.replace("9.80665", "9.806650") for r in rows]
+    log.write_bytes(("\r\n".join([",".join(reversed(header)), *rows]) + "\r\n").encode())
+    monkeypatch.setattr(runner, "CHUNK", 700)  # several chunks
+    out = tmp_path / "out.csv"
+    runner.replay_log(str(log), output=str(out), progress=False)
+    written = out.read_text().splitlines()
+    n_in = len(header)
+    truth = {"q_w", "q_x", "q_y", "q_z", "bias_x", "bias_y", "bias_z"}
+    expected = ["true_" + c if c in truth else c for c in reversed(header)]
+    assert written[0].split(",")[:n_in] == expected
+    assert [",".join(w.split(",")[:n_in]) for w in written[1:]] == rows  # the input, to the byte
+    est = _sequential_estimate(read_csv(log))
+    back = read_csv(out)  # the estimates file reads back: truth from true_*, estimate in q_*
+    np.testing.assert_array_equal(back.quat, rec.quat)
+    cells = np.array([w.split(",") for w in written[1:]])
+    names = written[0].split(",")
+    for k, c in enumerate(("q_w", "q_x", "q_y", "q_z")):
+        assert _same_bits(cells[:, names.index(c)].astype(np.float64), est.quat[:, k])
+    assert _same_bits(cells[:, names.index("std_z")].astype(np.float64), est.attitude_std[:, 2])
+    assert _same_bits(cells[:, names.index("flags")].astype(np.float64), est.flags)
+
+
+def test_a_chunk_the_fast_parser_refuses_keeps_the_columns(tmp_path, monkeypatch):
+    rec, log = _csv_log(tmp_path, seconds=10)
+    lines = log.read_text().splitlines()
+    lines.insert(1300, "")  # a blank line in the third chunk: read again by the careful reader
+    log.write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(runner, "CHUNK", 500)
+    out = tmp_path / "out.csv"
+    runner.replay_log(str(log), output=str(out), progress=False)
+    back = read_csv(out)
+    assert len(back) == len(rec)
+    np.testing.assert_array_equal(back.gyr, rec.gyr)
+    np.testing.assert_array_equal(back.t, rec.t)
+    est = _sequential_estimate(rec)
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    names = out.read_text().splitlines()[0].split(",")
+    assert _same_bits(data[:, names.index("q_x")], est.quat[:, 1])
+
+
+@pytest.mark.parametrize("calibrated", [False, True])
+def test_calibrated_samples_are_written_not_the_input_text(tmp_path, calibrated):
+    rec, log = _csv_log(tmp_path, seconds=5)
+    out = tmp_path / "out.csv"
+
+    def twice(chunk):
+        from dataclasses import replace
+
+        return replace(chunk, gyr=chunk.gyr * 2.0)
+
+    runner.replay_log(
+        str(log), output=str(out), calibrate=twice if calibrated else None, progress=False
+    )
+    back = read_csv(out)
+    np.testing.assert_array_equal(back.gyr, rec.gyr * (2.0 if calibrated else 1.0))
+
+
+def _mcap_log(tmp_path, seconds=20):
+    rec = synthetic.generate("slow-rotation", seed=6, duration_s=seconds)
+    path = tmp_path / "log.mcap"
+    formats.write(path, rec)
+    return rec, path
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
+def test_threaded_replay_writes_the_same_bytes_as_the_sequential_one(tmp_path, monkeypatch, suffix):
+    rec, log = (_csv_log if suffix == ".csv" else _mcap_log)(tmp_path)
+    monkeypatch.setattr(runner, "CHUNK", 2500)
+    outs = {}
+    for threads in (False, True):
+        out = tmp_path / f"out-{threads}{suffix}"
+        result = runner.replay_log(str(log), output=str(out), threads=threads, progress=False)
+        outs[threads] = (out.read_bytes(), result)
+    assert outs[True][0] == outs[False][0]
+    a, b = outs[True][1], outs[False][1]
+    assert a.samples == b.samples == len(rec)
+    assert a.errors_deg == b.errors_deg and a.notes == b.notes
+    np.testing.assert_array_equal(a.trace.quat, b.trace.quat)
+    np.testing.assert_array_equal(a.final_bias, b.final_bias)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".mcap"])
+@pytest.mark.parametrize("threads", [False, True])
+def test_a_failure_mid_way_leaves_every_chunk_before_it_readable(
+    tmp_path, monkeypatch, suffix, threads
+):
+    rec, log = (_csv_log if suffix == ".csv" else _mcap_log)(tmp_path)
+    out = tmp_path / f"out{suffix}"
+    seen = []
+
+    def dies_on_the_fourth_chunk(chunk):
+        seen.append(len(chunk))
+        if len(seen) == 4:
+            raise RuntimeError("boom")
+        return chunk
+
+    monkeypatch.setattr(runner, "CHUNK", len(rec) // 6)
+    with pytest.raises(RuntimeError, match="boom"):
+        runner.replay_log(
+            str(log), output=str(out), calibrate=dies_on_the_fourth_chunk,
+            threads=threads, progress=False,
+        )  # fmt: skip
+    back = formats.read(out)
+    done = sum(seen[:3])
+    assert len(back) == done > 0  # the three chunks before the failure, whole
+    np.testing.assert_array_equal(back.gyr, rec.gyr[:done])
+
+
+def test_a_reader_error_reaches_the_caller_after_the_chunks_before_it(tmp_path, monkeypatch):
+    rec, log = _csv_log(tmp_path, seconds=10)
+    lines = log.read_text().splitlines()
+    cells = lines[1301].split(",")
+    cells[1] = "oops"
+    lines[1301] = ",".join(cells)
+    log.write_text("\n".join(lines) + "\n")
+    monkeypatch.setattr(runner, "CHUNK", 500)
+    out = tmp_path / "out.csv"
+    with pytest.raises(ValueError, match=r"log\.csv, line 1302, column gyr_x: 'oops' is not a"):
+        runner.replay_log(str(log), output=str(out), progress=False)
+    back = read_csv(out)  # the two chunks before the bad one, whole
+    np.testing.assert_array_equal(back.gyr, rec.gyr[:1000])
+
+
+def _write_bag(path, rec, mag: bool):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from replay.formats import mcap, ros_cdr
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    t_ns = mcap._t_ns(rec)
+    cov = np.zeros(9)
+    cov[0] = -1.0
+    imu = ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": "imu_link"})
+    rows = imu.encode(
+        t_ns,
+        {
+            "orientation_covariance": cov,
+            "angular_velocity": rec.gyr,
+            "linear_acceleration": rec.acc,
+        },
+    )
+    field = ros_cdr.Layout.build(ros_cdr.MAGNETIC_FIELD, {"frame_id": "imu_link"})
+    mags = field.encode(t_ns + 500_000, {"magnetic_field": rec.mag / 1e6})
+    with Writer(path, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+        c_imu = w.add_connection("/imu/data_raw", "sensor_msgs/msg/Imu", typestore=store)
+        c_mag = w.add_connection("/imu/mag", "sensor_msgs/msg/MagneticField", typestore=store)
+        for k, stamp in enumerate(t_ns.tolist()):
+            w.write(c_imu, stamp, rows[k].tobytes())
+            if mag and k % 2 == 0:
+                w.write(c_mag, stamp + 500_000, mags[k].tobytes())
+
+
+@pytest.mark.parametrize("mag", [False, True])
+def test_a_sqlite_bag_read_in_blocks_matches_rosbags_message_by_message(tmp_path, monkeypatch, mag):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from replay.formats import rosbag
+
+    rec = synthetic.generate("slow-rotation", seed=8, duration_s=30)
+    bag = tmp_path / "bag"
+    _write_bag(bag, rec, mag)
+    monkeypatch.setattr(rosbag, "_BATCH", 700)
+    fast = formats.read(bag)
+    # Oracle: rosbags' own deserialiser, message by message.
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        conns = [c for c in reader.connections if c.topic == "/imu/data_raw"]
+        assert rosbag._sqlite_storages(reader) is not None  # the block path is the one tested
+        msgs = [reader.deserialize(d, c.msgtype) for c, _, d in reader.messages(connections=conns)]
+    gyr = np.array(
+        [[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in msgs]
+    )
+    stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in msgs]
+    np.testing.assert_array_equal(fast.gyr, gyr)
+    assert fast.meta["t_ns"].tolist() == stamps
+    # And the same recording as through rosbags' message iterator (the path for other bags).
+    monkeypatch.setattr(rosbag, "_sqlite_storages", lambda reader: None)
+    slow = formats.read(bag)
+    for name in ("t", "gyr", "acc", "mag"):
+        a, b = getattr(fast, name), getattr(slow, name)
+        if a is None or b is None:
+            assert a is None and b is None and name == "mag" and not mag
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+
+
+def test_rows_formatted_in_threads_are_the_same_bytes():
+    rng = np.random.default_rng(9)
+    n = 20_000
+    floats = rng.standard_normal((n, 5))
+    ints = rng.integers(-(10**12), 10**12, (n, 2))
+    text = b"".join(b"row%d,x" % i + b"\n" for i in range(n))
+    buf = np.frombuffer(text, np.uint8)
+    ends = np.flatnonzero(buf == 10)
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    args = dict(prefix=buf, starts=starts, ends=ends)
+    one = numtext.rows([floats, ints], workers=1, **args)
+    assert numtext.rows([floats, ints], workers=3, **args) == one
+    assert one.splitlines()[123].startswith(b"row123,x,")
+
+
+@pytest.mark.parametrize("level", [1, -3])
+def test_chunks_compressed_in_threads_give_the_same_file(tmp_path, level):
+    from replay.formats.mcap import McapWriter
+
+    rec = synthetic.generate("slow-rotation", seed=10, duration_s=30)
+    est = _sequential_estimate(rec)
+    t_ns = np.int64(1_700_000_000_000_000_000) + np.rint(rec.t * 1e9).astype(np.int64)
+    files = []
+    for workers in (0, 2):
+        path = tmp_path / f"w{workers}.mcap"
+        with McapWriter(path, chunk_bytes=1 << 16, level=level, workers=workers) as w:
+            for i in range(0, len(rec), 1000):
+                j = i + 1000
+                w.write_raw(t_ns[i:j], rec.gyr[i:j], rec.acc[i:j], rec.mag[i:j])
+                w.write_estimates(t_ns[i:j], est.quat[i:j], est.attitude_std[i:j], rec.gyr[i:j])
+                if i == 3000:
+                    w.write_raw(t_ns[i:j], rec.gyr[i:j], rec.acc[i:j], truth_quat=rec.quat[i:j])
+                w.flush()
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+
+
+def test_a_replayed_mcap_reads_with_mcaps_own_reader_and_decoder(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    rec, log = _mcap_log(tmp_path, seconds=30)
+    out = tmp_path / "out.mcap"
+    runner.replay_log(str(log), output=str(out), progress=False)
+    est = _sequential_estimate(formats.read(log))
+    quats, counts = [], {}
+    with open(out, "rb") as f:
+        reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        for _, channel, _, msg in reader.iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/imu/data":
+                q = msg.orientation
+                quats.append([q.w, q.x, q.y, q.z])
+    assert counts == {
+        t: len(rec) for t in ("/imu/data_raw", "/imu/mag", "/imu/data", "/tf", "/imu/truth")
+    }
+    np.testing.assert_array_equal(np.array(quats), est.quat)
+
+
+@pytest.mark.parametrize("samples", [1, 7, 333, 5000])
+@pytest.mark.parametrize("ending", ["\n", "\r\n", ""])
+def test_chunks_of_any_size_read_the_same_rows(tmp_path, monkeypatch, samples, ending):
+    from replay.formats import csv as rcsv
+    from replay.formats.align import concat
+
+    monkeypatch.setattr(rcsv, "_BLOCK_BYTES", 1000)  # many reads a chunk, rows cut across reads
+    _, log = _csv_log(tmp_path, seconds=8)
+    lines = log.read_text().splitlines()
+    log.write_bytes(("\r\n" if ending == "\r\n" else "\n").join(lines).encode() + ending.encode())
+    chunks = list(formats.iter_read(log, samples=samples))
+    assert all(len(c) == samples for c in chunks[:-1]) and 0 < len(chunks[-1]) <= samples
+    whole = concat(chunks)
+    careful = read_csv(log)
+    for name in ("t", "gyr", "acc", "mag", "quat", "gyro_bias"):
+        np.testing.assert_array_equal(getattr(whole, name), getattr(careful, name), err_msg=name)
+    # Each chunk's row text is its rows, without line ends.
+    text = [
+        bytes(c.meta["csv_rows"].text[a:b])
+        for c in chunks
+        for a, b in zip(c.meta["csv_rows"].starts, c.meta["csv_rows"].ends, strict=True)
+    ]
+    assert [t.decode() for t in text] == lines[1:]
+
+
+def _format_and_compress_in_threads(path: str) -> None:
+    from replay.formats.mcap import McapWriter
+
+    rows = np.random.default_rng(0).standard_normal((20_000, 3))
+    assert len(numtext.rows([rows], workers=2).splitlines()) == 20_000
+    t_ns = np.arange(5000, dtype=np.int64) * 1_000_000
+    with McapWriter(path, chunk_bytes=1 << 14, workers=2) as w:
+        w.write_raw(t_ns, rows[:5000], rows[:5000] + 9.8)
+
+
+def test_the_thread_pools_work_in_a_forked_process(tmp_path):
+    import multiprocessing
+
+    _format_and_compress_in_threads(str(tmp_path / "parent.mcap"))  # the parent's pools exist
+    child = multiprocessing.get_context("fork").Process(
+        target=_format_and_compress_in_threads, args=(str(tmp_path / "child.mcap"),)
+    )
+    child.start()
+    try:
+        child.join(timeout=60)
+        assert child.exitcode == 0  # None: it hung on a pool whose threads stayed in the parent
+    finally:
+        if child.is_alive():
+            child.kill()
+    assert len(formats.read(tmp_path / "child.mcap")) == 5000
+
+
+def test_the_plot_trace_keeps_copies_not_views_of_each_chunk():
+    # A strided view would keep every chunk's arrays alive to the end: memory growing with the log.
+    rec = synthetic.generate("slow-rotation", seed=11, duration_s=5)
+    est = _sequential_estimate(rec)
+    trace = runner.Trace.of(rec, est, 4)
+    for got, whole in ((trace.t, rec.t), (trace.quat, est.quat), (trace.std, est.attitude_std),
+                       (trace.truth, rec.quat)):  # fmt: skip
+        assert not np.shares_memory(got, whole)
+        np.testing.assert_array_equal(got, whole[::4])
