@@ -22,6 +22,9 @@ from estimator import OrientationEstimate, OrientationFilter, smooth
 from replay import metrics
 from replay.recording import Recording
 
+# How many samples with a reference the gyro delay is measured on (bounded memory: ~6 MB).
+DELAY_SAMPLES = 1 << 17
+
 # Samples per filter call: large enough that the Python overhead per call vanishes, small enough
 # that the progress bar moves and memory per call stays small.
 CHUNK = 65536
@@ -141,6 +144,10 @@ class LogReplay:
     has_mag: bool
     notes: list[str]
     trace: Trace
+    # s the gyro lags the log's reference (replay.delay), from its first DELAY_SAMPLES samples
+    # with a reference; None without one (or when it cannot be told: too little motion)
+    gyro_delay_s: float | None = None
+    predict_ahead_s: float | None = None  # the filter setting that compensates gyro_delay_s
 
     @property
     def samples_per_s(self) -> float:
@@ -210,6 +217,8 @@ def replay_log(
         )
     f = OrientationFilter(**params)
     scores = metrics.RmseAccumulator()
+    delay_parts: list[tuple] = []  # (t, gyr, quat, movement) of the first samples with truth
+    kept = 0
     traces: list[Trace] = []
     notes: list[str] = []
     n = rest = skipped = 0
@@ -254,6 +263,13 @@ def replay_log(
                 if chunk.quat is not None:
                     truth = True
                     scores.add(est.quat, chunk.quat, chunk.movement)
+                    if kept < DELAY_SAMPLES:  # copies: a view would keep the whole chunk alive
+                        m = DELAY_SAMPLES - kept
+                        mv = None if chunk.movement is None else chunk.movement[:m].copy()
+                        delay_parts.append(
+                            (chunk.t[:m].copy(), chunk.gyr[:m].copy(), chunk.quat[:m].copy(), mv)
+                        )
+                        kept += len(delay_parts[-1][0])
                     # EuRoC's world has its own heading: only the inclination error means anything
                     heading_free |= "heading arbitrary" in str(chunk.meta.get("world", ""))
                 rate = chunk.rate_hz if np.isfinite(chunk.rate_hz) else TRACE_HZ
@@ -275,11 +291,15 @@ def replay_log(
     notes += [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
     if est is None:
         raise ValueError(f"{path}: no samples")
+    elapsed = time.perf_counter() - start  # the replay's own time, without the delay fit
+    delay, ahead = _gyro_delay(delay_parts)
     return LogReplay(
+        gyro_delay_s=delay,
+        predict_ahead_s=ahead,
         source=path,
         samples=n,
         duration_s=float(t_last - t_first),
-        elapsed_s=time.perf_counter() - start,
+        elapsed_s=elapsed,
         errors_deg=_scored(scores.result(), heading_free) if truth else None,
         final_bias=est.gyro_bias[-1],
         final_std=est.attitude_std[-1],
@@ -289,6 +309,27 @@ def replay_log(
         notes=sorted(set(notes)),
         trace=Trace.join(traces),
     )
+
+
+def _gyro_delay(parts: list[tuple]) -> tuple[float | None, float | None]:
+    """The gyro's delay behind the reference over the kept samples and the predict_ahead_s that
+    compensates it, or (None, None) if it cannot be told."""
+    from replay.delay import gyro_delay, suggested_predict_ahead_s
+
+    if not parts:
+        return None, None
+    t = np.concatenate([p[0] for p in parts])
+    move = [p[3] for p in parts]
+    try:
+        delay = gyro_delay(
+            t,
+            np.concatenate([p[1] for p in parts]),
+            np.concatenate([p[2] for p in parts]),
+            None if any(m is None for m in move) else np.concatenate(move),
+        )
+    except ValueError:  # too little motion, or a delay beyond the search range
+        return None, None
+    return delay, suggested_predict_ahead_s(delay, t)
 
 
 def _checked(chunks, path: str):
@@ -327,4 +368,9 @@ def print_summary(replay: LogReplay, title: str = "", console: Console | None = 
         for key in ("total", "heading", "inclination"):
             if key in replay.errors_deg:
                 table.add_row(f"RMSE {key} °", f"{replay.errors_deg[key]:.3f}")
+    if replay.gyro_delay_s is not None:
+        table.add_row(
+            "gyro lags the reference by",
+            f"{1e3 * replay.gyro_delay_s:.2f} ms (predict_ahead_s = {replay.predict_ahead_s:.6f})",
+        )
     console.print(table)

@@ -57,3 +57,24 @@ def test_a_delay_beyond_the_search_range_is_an_error_not_a_guess():
     with pytest.raises(ValueError, match="beyond the search range"):
         gyro_delay(rec.t, rec.gyr, rec.quat, max_delay_s=0.01)
     assert abs(gyro_delay(rec.t, rec.gyr, rec.quat, max_delay_s=0.05) - 0.030) < 0.1 / 200.0
+
+
+def test_replay_of_a_log_with_truth_reports_the_delay(tmp_path, capsys):
+    """`replay_log` streams the log and measures the delay on its first samples with truth; the
+    summary prints it with the filter setting that compensates it."""
+    from replay import formats, runner
+
+    rate = 200.0
+    rec = generate("fast-rotation", seed=6, duration_s=30.0, rate_hz=rate,
+                   sensor=SensorModel(output_delay_s=0.007))  # fmt: skip
+    path = tmp_path / "late.csv"
+    formats.write(path, rec)
+    out = runner.replay_log(str(path), progress=False)
+    assert abs(out.gyro_delay_s - 0.007) < 0.1 / rate
+    assert out.predict_ahead_s == pytest.approx(out.gyro_delay_s - 0.5 / rate, abs=1e-6)
+    runner.print_summary(out)
+    assert "gyro lags the reference by" in capsys.readouterr().out
+    plain = generate("fast-rotation", seed=6, duration_s=30.0, rate_hz=rate)
+    plain.quat = None
+    formats.write(tmp_path / "plain.csv", plain)
+    assert runner.replay_log(str(tmp_path / "plain.csv"), progress=False).gyro_delay_s is None
