@@ -1,6 +1,7 @@
 """Side-by-side BROAD run: our filter (causal, offline; 6D, 9D), VQF, offline VQF and imufusion.
 
-Usage: python benchmarks/broad.py [DIR]   (DIR defaults to ../shared/data/broad next to the repo)
+Usage: python benchmarks/broad.py [DIR] [--repeat N]   (DIR defaults to ../shared/data/broad next
+to the repo; throughput is the best of N interleaved timing passes, default 3)
 
 Prints BROAD's metric (6D: inclination RMSE, 9D: total RMSE, degrees; mean of per-trial RMSEs) per
 filter, per trial and per trial group (trials.json), and throughput in samples/s with our/VQF ratios.
@@ -9,7 +10,9 @@ Every run uses the defaults: one parameter set for all trials.
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -115,7 +118,12 @@ FILTERS = {
 
 
 def main(argv: list[str]) -> int:
-    data = Path(argv[1]) if len(argv) > 1 else ROOT.parent / "shared" / "data" / "broad"
+    args = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    args.add_argument("dir", nargs="?", help="BROAD trials (default ../shared/data/broad)")
+    args.add_argument("--repeat", type=int, default=3, help="timing passes, best kept (default 3)")
+    opts = args.parse_args(argv[1:])
+    repeat = max(1, opts.repeat)
+    data = Path(opts.dir) if opts.dir else ROOT.parent / "shared" / "data" / "broad"
     files = sorted(data.glob("*.hdf5"))
     if not files:
         print(f"no BROAD .hdf5 trials in {data}")
@@ -137,25 +145,32 @@ def main(argv: list[str]) -> int:
         Progress = None
 
     results: dict[tuple[str, str], list[dict[str, float]]] = {}
-    timing: dict[tuple[str, str], list[float]] = {}
+    # per (filter, dim, trial) the best time over the repeats: the machine's speed drifts, and
+    # the passes interleave the filters so that a slow spell does not fall on one of them
+    best: dict[tuple[str, str, int], float] = {}
     jobs = [(name, dim) for name in FILTERS for dim in ("6D", "9D")]
-    total = len(jobs) * len(recs)
+    total = repeat * len(jobs) * len(recs)
     ctx = Progress(transient=True) if Progress else None
     if ctx:
         ctx.start()
         task = ctx.add_task("BROAD", total=total)
-    for name, dim in jobs:
-        fn = FILTERS[name]
-        for rec in recs:
-            t0 = time.perf_counter()
-            q = fn(rec, dim == "9D")
-            dt = time.perf_counter() - t0
-            results.setdefault((name, dim), []).append(rmse_deg(q, rec.quat, rec.movement))
-            timing.setdefault((name, dim), []).append(dt)
-            if ctx:
-                ctx.update(task, advance=1, description=f"{name} {dim} {rec.meta['trial'][:24]}")
+    for r in range(repeat):
+        for name, dim in jobs:
+            fn = FILTERS[name]
+            for i, rec in enumerate(recs):
+                t0 = time.perf_counter()
+                q = fn(rec, dim == "9D")
+                dt = time.perf_counter() - t0
+                if r == 0:
+                    results.setdefault((name, dim), []).append(rmse_deg(q, rec.quat, rec.movement))
+                best[(name, dim, i)] = min(dt, best.get((name, dim, i), math.inf))
+                if ctx:
+                    ctx.update(
+                        task, advance=1, description=f"{name} {dim} {rec.meta['trial'][:24]}"
+                    )
     if ctx:
         ctx.stop()
+    timing = {(name, dim): [best[(name, dim, i)] for i in range(len(recs))] for name, dim in jobs}
 
     n_samples = sum(len(r) for r in recs)
     names = [r.meta["trial"] for r in recs]
