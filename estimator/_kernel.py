@@ -829,7 +829,12 @@ def run(
             if not m_ok:
                 s[S_NSKIP_M] += 1.0
                 flags |= FLAG_SKIPPED
-        if not g_ok:
+        if g_ok:
+            # the output prediction's rate: held over skipped samples
+            s[S_GOOD] = gx
+            s[S_GOOD + 1] = gy
+            s[S_GOOD + 2] = gz
+        else:
             s[S_NSKIP_G] += 1.0
             flags |= FLAG_SKIPPED
         if not a_ok:
@@ -865,10 +870,6 @@ def run(
                 for k in range(3):
                     out_b[i, k] = s[S_B + k]
                     out_std[i, k] = s[S_STD + k]
-                if g_ok:
-                    s[S_GOOD] = gx
-                    s[S_GOOD + 1] = gy
-                    s[S_GOOD + 2] = gz
                 _write_q(out_q, i, q0, q1, q2, q3, s, lead)
                 if want_rec and rec_n[0] < rec.shape[0]:
                     # record 0: the initial prior (no transition before it)
@@ -1047,10 +1048,6 @@ def run(
             flags |= int(s[S_FLAGS])
         else:
             flags |= int(s[S_FLAGS]) & (FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED)
-        if g_ok:
-            s[S_GOOD] = gx
-            s[S_GOOD + 1] = gy
-            s[S_GOOD + 2] = gz
         _write_q(out_q, i, q0, q1, q2, q3, s, lead)
         out_b[i, 0] = s[S_B]
         out_b[i, 1] = s[S_B + 1]

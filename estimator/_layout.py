@@ -114,9 +114,7 @@ S_MROT = 78  # low-passed rotation rate |ω| for the magnetometer gate, rad/s
 S_MROTH = 79  # rad turned since the last accepted magnetometer update
 S_KV = 80  # velocity-prior variance factor estimated from its innovations
 S_KP = 81  # position-prior variance factor estimated from its innovations
-S_GOOD = (
-    82  # 3: the last valid gyro sample, rad/s (the output prediction uses it over skipped ones)
-)
+S_GOOD = 82  # 3: the last valid gyro sample, rad/s (the output prediction holds it over skips)
 S_P = 85  # NX*NX: error covariance, row-major
 NSTATE = S_P + NX * NX
 
