@@ -134,7 +134,7 @@ def main(argv: list[str]) -> int:
     recs = [load_broad(f) for f in files]
     global LEAD_S
     delays = np.array([gyro_delay(r.t, r.gyr, r.quat, r.movement) for r in recs])
-    LEAD_S = suggested_predict_ahead_s(float(np.median(delays)), recs[0].t)
+    LEAD_S = suggested_predict_ahead_s(float(np.median(delays)), 1.0 / recs[0].rate_hz)
     # warm up the compiled kernels (cached on disk after the first run) so timing is steady-state
     _ours(recs[0], True)
     _ours_offline(recs[0], True)

@@ -55,6 +55,7 @@ class DelayFit(NamedTuple):
     misfit: np.ndarray  # (K,) (rad/s)² residual variance at each
     t_rate: np.ndarray  # (M,) s, midpoints of the reference pairs used
     ref_rate: np.ndarray  # (M, 3) rad/s, the reference's body rate there
+    sample_interval_s: float  # the log's median sample interval
 
 
 def fit_gyro_delay(
@@ -113,7 +114,7 @@ def fit_gyro_delay(
     h = fine[1] - fine[0]
     denom = c0 - 2.0 * c1 + c2
     offset = min(max(0.5 * h * (c0 - c2) / denom, -h), h) if denom > 0 else 0.0
-    return DelayFit(float(fine[j] + offset), grid, cost, tm, rate)
+    return DelayFit(float(fine[j] + offset), grid, cost, tm, rate, dt)
 
 
 def gyro_delay(
@@ -138,8 +139,8 @@ def gyro_delay(
     return fit_gyro_delay(t, gyr, q_ref, movement, max_delay_s).delay_s
 
 
-def suggested_predict_ahead_s(delay_s: float, t: np.ndarray) -> float:
+def suggested_predict_ahead_s(delay_s: float, sample_interval_s: float) -> float:
     """The filter's `predict_ahead_s` that compensates a gyro delay: the delay minus half the
-    median sample interval (the integration takes a sample as the mean rate over the interval
-    ending at its timestamp, which is already half an interval late)."""
-    return float(delay_s - 0.5 * np.median(np.diff(np.asarray(t, dtype=np.float64))))
+    sample interval (the integration takes a sample as the mean rate over the interval ending at
+    its timestamp, which is already half an interval late)."""
+    return float(delay_s) - 0.5 * float(sample_interval_s)

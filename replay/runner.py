@@ -314,14 +314,14 @@ def replay_log(
 def _gyro_delay(parts: list[tuple]) -> tuple[float | None, float | None]:
     """The gyro's delay behind the reference over the kept samples and the predict_ahead_s that
     compensates it, or (None, None) if it cannot be told."""
-    from replay.delay import gyro_delay, suggested_predict_ahead_s
+    from replay.delay import fit_gyro_delay, suggested_predict_ahead_s
 
     if not parts:
         return None, None
     t = np.concatenate([p[0] for p in parts])
     move = [p[3] for p in parts]
     try:
-        delay = gyro_delay(
+        fit = fit_gyro_delay(
             t,
             np.concatenate([p[1] for p in parts]),
             np.concatenate([p[2] for p in parts]),
@@ -329,7 +329,7 @@ def _gyro_delay(parts: list[tuple]) -> tuple[float | None, float | None]:
         )
     except ValueError:  # too little motion, or a delay beyond the search range
         return None, None
-    return delay, suggested_predict_ahead_s(delay, t)
+    return fit.delay_s, suggested_predict_ahead_s(fit.delay_s, fit.sample_interval_s)
 
 
 def _checked(chunks, path: str):

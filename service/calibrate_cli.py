@@ -423,8 +423,8 @@ def run_delay(args) -> int:
         bar.update(task, description="fitting the gyro delay", completed=0.3)
         fit = fit_gyro_delay(rec.t, rec.gyr, rec.quat, rec.movement, args.max_delay_ms / 1e3)
         bar.update(task, completed=1.0)
-    ahead = suggested_predict_ahead_s(fit.delay_s, rec.t)
-    dt = float(np.median(np.diff(rec.t)))
+    dt = fit.sample_interval_s
+    ahead = suggested_predict_ahead_s(fit.delay_s, dt)
     table = Table(title=f"gyro delay: {args.log}", show_header=False)
     table.add_column("what")
     table.add_column("value", justify="right")

@@ -566,7 +566,9 @@ def predict_ahead_for(filter_params: dict, desc: dict) -> float | None:
     delay = (desc.get("config") or {}).get("gyro_delay_s")
     if "predict_ahead_s" in filter_params or delay is None:
         return None
-    return float(delay) - 0.5 / float(desc["odr_hz"])
+    from replay.delay import suggested_predict_ahead_s
+
+    return suggested_predict_ahead_s(delay, 1.0 / float(desc["odr_hz"]))
 
 
 def _warm_up(params: dict) -> None:

@@ -30,7 +30,9 @@ def test_jittered_timestamps_and_missing_reference():
 
 def test_suggested_predict_ahead_subtracts_half_a_sample():
     t = np.arange(100) / 250.0
-    assert suggested_predict_ahead_s(0.004, t) == pytest.approx(0.004 - 0.002)
+    assert suggested_predict_ahead_s(0.004, float(np.median(np.diff(t)))) == pytest.approx(
+        0.004 - 0.002
+    )
 
 
 def test_needs_motion_and_matching_shapes():
