@@ -1,7 +1,9 @@
 """Readers and writers of recordings, one module per log format, behind one interface.
 
-`read(path, format=None, topic=None)` and `write(path, recording, estimate=None)` pick the format
-from `format` or else the path: its suffix, and for `.csv` and directories a look inside.
+`read(path, format=None, topic=None, ...)` and `write(path, recording, estimate=None)` pick the
+format from `format` or else the path: its suffix, and for shared suffixes (`.csv`) and folders a
+look inside. Every format is one entry of `REGISTRY` (below) pointing at its module, which is
+imported only when the format is used, so `orient` starts without numba, pyulog or pymavlink.
 
 | format | paths | module |
 | --- | --- | --- |
@@ -11,64 +13,113 @@ from `format` or else the path: its suffix, and for `.csv` and directories a loo
 | `rosbag` | ROS 1 `*.bag`; ROS 2 bag folders (metadata.yaml) and their `*.db3` | `rosbag` |
 | `broad` | BROAD trials `*.hdf5` / `*.h5`, with their optical ground truth | `replay.broad` |
 | `can` | CAN logs `*.blf`, `*.asc`, `*.trc`, `*.log`, python-can's `*.csv`; `can_layout=` | `can_log` |
+| `ulog` | PX4 ULog `*.ulg` (pyulog): sensor_combined / sensor_gyro+accel, sensor_mag, EKF2 | `ulog` |
+| `ardupilot` | ArduPilot DataFlash `*.bin` (pymavlink's DFReader): IMU, MAG, ATT | `ardupilot` |
+| `declared` | any CSV with a `layout=` (columns and units), or an x-io header it recognises | `declared` |
+
+A new format is one module with an `iter_*(path, samples=..., **options)` generator of
+`Recording` chunks, plus one `Format(...)` line in `REGISTRY`.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from replay.recording import Recording
 
-FORMATS = ("csv", "euroc", "mcap", "rosbag", "broad", "can")
+
+@dataclass(frozen=True)
+class Format:
+    """One log format: where its reader lives and which paths are its own.
+
+    `reader` is "module:function", a generator `f(path, samples=..., **options)` of Recording
+    chunks. `suffixes` are the format's own; `shared` are suffixes it shares with others (`.csv`),
+    which it takes only when `sniff` ("module:function" or a callable of a Path) finds it inside
+    the file, as it does for folders when `folders`. `options` maps the keyword names `read`
+    accepts to the reader's (e.g. `can_layout` -> `layout`).
+    """
+
+    name: str
+    reader: str
+    suffixes: tuple[str, ...] = ()
+    shared: tuple[str, ...] = ()
+    sniff: str | Callable[[Path], bool] | None = None
+    options: dict[str, str] = field(default_factory=dict)
+    folders: bool = False
+
+    def iter(self, path, samples: int, options: dict) -> Iterator[Recording]:
+        kwargs = {self.options[k]: v for k, v in options.items() if v is not None}
+        return _resolve(self.reader)(path, samples=samples, **kwargs)
+
+    def claims(self, path: Path) -> bool:
+        sniff = _resolve(self.sniff) if isinstance(self.sniff, str) else self.sniff
+        return bool(sniff(path))
+
+
+def _resolve(spec: str) -> Callable:
+    module, _, name = spec.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def _rosbag_storage(p: Path) -> bool:
+    """A ROS 2 bag folder, or the MCAP storage file inside one (read with its metadata)."""
+    return (p / "metadata.yaml").exists() if p.is_dir() else (p.parent / "metadata.yaml").exists()
+
+
+_TOPIC = {"topic": "topic", "mag_topic": "mag_topic"}
+_INSTANCE = {"instance": "instance", "mag_instance": "mag_instance"}
+
+# The sniffing formats are asked in this order; a path none of them claims goes to its suffix's
+# owner.
+REGISTRY: tuple[Format, ...] = (
+    Format("csv", "replay.formats.csv:iter_csv", (".csv",)),
+    Format("euroc", "replay.formats.euroc:iter_euroc", shared=(".csv",),
+           sniff="replay.formats.euroc:is_euroc", folders=True),
+    Format("mcap", "replay.formats.mcap:iter_mcap", (".mcap",), options=_TOPIC),
+    Format("rosbag", "replay.formats.rosbag:iter_bag", (".bag", ".db3"), (".mcap",),
+           _rosbag_storage, _TOPIC, folders=True),
+    Format("broad", "replay.broad:iter_broad", (".hdf5", ".h5")),
+    Format("can", "replay.formats.can_log:iter_can", (".blf", ".asc", ".trc", ".log"),
+           (".csv",), "replay.formats.can_log:is_can_csv", {"can_layout": "layout"}),
+    Format("ulog", "replay.formats.ulog:iter_ulog", (".ulg",), options=_INSTANCE),
+    Format("ardupilot", "replay.formats.ardupilot:iter_dataflash", (".bin",), options=_INSTANCE),
+    Format("declared", "replay.formats.declared:iter_declared", (), (".csv", ".txt"),
+           "replay.formats.declared:is_known", {"layout": "layout"}),
+)  # fmt: skip
+_BY_NAME = {f.name: f for f in REGISTRY}
+_OPTIONS = sorted({k for f in REGISTRY for k in f.options})
+
+FORMATS = tuple(_BY_NAME)
 WRITABLE = ("csv", "mcap")
-_BY_SUFFIX = {
-    ".csv": "csv",
-    ".mcap": "mcap",
-    ".bag": "rosbag",
-    ".db3": "rosbag",
-    ".hdf5": "broad",
-    ".h5": "broad",
-    ".blf": "can",
-    ".asc": "can",
-    ".trc": "can",
-    ".log": "can",
-}
-SUFFIXES = tuple(_BY_SUFFIX)
+SUFFIXES = tuple(dict.fromkeys(s for f in REGISTRY for s in f.suffixes))
 """The file suffixes `read` understands (lower case, with the dot)."""
 
 
 def detect(path: str | os.PathLike[str]) -> str:
     """The format name of `path`, from its suffix and, where that is not enough, its content."""
-    from replay.formats import euroc
-
     p = Path(path)
     if p.is_dir():
-        if (p / "metadata.yaml").exists():
-            return "rosbag"
-        if euroc.is_euroc(p):
-            return "euroc"
+        for f in REGISTRY:
+            if f.folders and f.claims(p):
+                return f.name
         raise ValueError(
             f"{p}: a folder that is neither a ROS 2 bag (metadata.yaml) nor EuRoC (mav0/imu0)"
         )
     suffix = p.suffix.lower()
-    if suffix not in _BY_SUFFIX:
-        raise ValueError(
-            f"{p}: unsupported recording format {suffix or '(no suffix)'!r}; supported: "
-            f"{', '.join(SUFFIXES)} files, ROS 2 bag and EuRoC folders (or name one with format=)"
-        )
-    name = _BY_SUFFIX[suffix]
-    if name == "csv" and p.is_file() and euroc.is_euroc(p):
-        return "euroc"
-    if name == "csv" and p.is_file():
-        from replay.formats.can_log import is_can_csv
-
-        if is_can_csv(p):
-            return "can"
-    if name == "mcap" and (p.parent / "metadata.yaml").exists():
-        return "rosbag"  # the storage file of a rosbag2 folder: read it with its metadata
-    return name
+    for f in REGISTRY:
+        if suffix in f.shared and f.claims(p):
+            return f.name
+    for f in REGISTRY:
+        if suffix in f.suffixes:
+            return f.name
+    raise ValueError(
+        f"{p}: unsupported recording format {suffix or '(no suffix)'!r}; supported: "
+        f"{', '.join(SUFFIXES)} files, ROS 2 bag and EuRoC folders (or name one with format=)"
+    )
 
 
 def read(
@@ -77,11 +128,15 @@ def read(
     topic: str | None = None,
     mag_topic: str | None = None,
     can_layout=None,
+    **options,
 ) -> Recording:
     """Read a whole recording. `topic` / `mag_topic` choose among several Imu / MagneticField
-    topics (mcap, rosbag); `can_layout` decodes CAN logs (see `can_log.layout_from_spec`)."""
-    name = _check_format(format) if format else detect(path)
-    _check_topic(path, name, topic)
+    topics (mcap, rosbag); `can_layout` decodes CAN logs (see `can_log.layout_from_spec`);
+    `layout` declares a CSV's columns and units (`declared.layout_from_spec`); `instance` /
+    `mag_instance` pick a multi-instance sensor (ulog, ardupilot)."""
+    name = _format_of(path, format, options)
+    options.update(topic=topic, mag_topic=mag_topic, can_layout=can_layout)
+    _check_options(path, name, options)
     if name == "csv":  # the careful reader: it keeps unknown columns' names in meta
         from replay.formats.csv import read_csv
 
@@ -89,9 +144,7 @@ def read(
         return read_csv(path)
     from replay.formats.align import concat
 
-    return concat(
-        iter_read(path, format=name, topic=topic, mag_topic=mag_topic, can_layout=can_layout)
-    )
+    return concat(iter_read(path, format=name, **options))
 
 
 def iter_read(
@@ -101,42 +154,37 @@ def iter_read(
     mag_topic: str | None = None,
     samples: int = 65536,
     can_layout=None,
+    **options,
 ) -> Iterator[Recording]:
     """The recording in consecutive chunks of about `samples`: memory stays bounded by a few
-    chunks however long the log. Times are seconds since the log's first stamp in every chunk."""
-    name = _check_format(format) if format else detect(path)
+    chunks however long the log. Times are seconds since the log's first stamp in every chunk.
+    The options are `read`'s."""
+    name = _format_of(path, format, options)
     _exists(path)
-    _check_topic(path, name, topic)
-    if can_layout is not None and name != "can":
-        raise ValueError(f"{os.fspath(path)}: a CAN layout applies to CAN logs, not {name}")
-    if name == "csv":
-        from replay.formats.csv import iter_csv
-
-        return iter_csv(path, samples)
-    if name == "euroc":
-        from replay.formats.euroc import iter_euroc
-
-        return iter_euroc(path, samples)
-    if name == "mcap":
-        from replay.formats.mcap import iter_mcap
-
-        return iter_mcap(path, topic=topic, mag_topic=mag_topic, samples=samples)
-    if name == "rosbag":
-        from replay.formats.rosbag import iter_bag
-
-        return iter_bag(path, topic=topic, mag_topic=mag_topic, samples=samples)
-    if name == "can":
-        from replay.formats.can_log import iter_can
-
-        return iter_can(path, can_layout, samples)
-    from replay.broad import iter_broad
-
-    return iter_broad(path, samples)
+    options.update(topic=topic, mag_topic=mag_topic, can_layout=can_layout)
+    _check_options(path, name, options)
+    return _BY_NAME[name].iter(path, samples, options)
 
 
-def _check_topic(path, name: str, topic: str | None) -> None:
-    if topic is not None and name not in ("mcap", "rosbag"):
-        raise ValueError(f"{os.fspath(path)}: topic= applies to mcap and rosbag logs, not {name}")
+def _format_of(path, format: str | None, options: dict) -> str:
+    if format:
+        return _check_format(format)
+    if options.get("layout") is not None:  # a declared layout says what the file is
+        return "declared"
+    return detect(path)
+
+
+def _check_options(path, name: str, options: dict) -> None:
+    """Each given option must be one the format takes: a silently ignored one is a wrong result."""
+    for key, value in options.items():
+        if key not in _OPTIONS:
+            raise TypeError(f"unknown reader option {key}=; known: {', '.join(_OPTIONS)}")
+        if value is None or key in _BY_NAME[name].options:
+            continue
+        takers = " and ".join(f.name for f in REGISTRY if key in f.options)
+        if key == "can_layout":
+            raise ValueError(f"{os.fspath(path)}: a CAN layout applies to CAN logs, not {name}")
+        raise ValueError(f"{os.fspath(path)}: {key}= applies to {takers} logs, not {name}")
 
 
 def _exists(path) -> None:
@@ -183,7 +231,11 @@ def unwritable(path, exc: OSError) -> ValueError:
 
 def _writable(path, format: str | None) -> str:
     """The format to write `path` in (`format`, else its suffix); one of WRITABLE or ValueError."""
-    name = _check_format(format) if format else _BY_SUFFIX.get(Path(path).suffix.lower())
+    name = (
+        _check_format(format)
+        if format
+        else {".csv": "csv", ".mcap": "mcap"}.get(Path(path).suffix.lower())
+    )
     if name not in WRITABLE:
         raise ValueError(
             f"{os.fspath(path)}: unsupported recording format {Path(path).suffix or '(no suffix)'!r} "

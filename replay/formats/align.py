@@ -155,3 +155,17 @@ def concat(chunks: Iterable[Recording]) -> Recording:
         rate_hz=nominal or (float(1.0 / np.median(dt)) if dt.size else first.rate_hz),
         meta=meta,
     )
+
+
+def chunks_of(rec: Recording, samples: int) -> Iterator[Recording]:
+    """A whole recording as consecutive chunks of up to `samples` (readers that parse whole)."""
+    from dataclasses import replace
+
+    per_sample = ("t", "gyr", "acc", "mag", "quat", "gyro_bias", "movement")
+    for i in range(0, len(rec), samples):
+        s = slice(i, i + samples)
+        cut = {k: None if getattr(rec, k) is None else getattr(rec, k)[s] for k in per_sample}
+        meta = dict(rec.meta)
+        if "t_ns" in meta:
+            meta["t_ns"] = meta["t_ns"][s]
+        yield replace(rec, **cut, meta=meta)

@@ -122,6 +122,28 @@ def _table(path: Path, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     return t, v
 
 
+# The EuRoC columns as a declared layout (`replay.formats.declared`), by position.
+_LAYOUT = "time=1; time_unit=ns; gyr=2,3,4; acc=5,6,7"
+
+
+def _float_stamps(imu: Path) -> bool:
+    """Whether the first stamp is written as a float (`1.40363657975856E+018`), not an integer."""
+    with open(imu, encoding="utf-8") as f:
+        for line in f:
+            cell = line.split("#", 1)[0].split(",", 1)[0].strip()
+            if cell:
+                return not cell.lstrip("+-").isdigit() and any(c in cell for c in ".eE")
+    return False
+
+
+def _iter_float_stamped(imu: Path, samples: int) -> Iterator[Recording]:
+    from replay.formats.declared import iter_declared
+
+    for chunk in iter_declared(imu, _LAYOUT, samples):
+        chunk.meta.update(format="euroc", world="z-up, heading arbitrary")
+        yield chunk
+
+
 def read_euroc(path: str | os.PathLike[str]) -> Recording:
     """Read an EuRoC IMU log (the csv, its imu0 folder, or the mav0 / sequence folder)."""
     from replay.formats.align import concat
@@ -132,6 +154,9 @@ def read_euroc(path: str | os.PathLike[str]) -> Recording:
 def iter_euroc(path: str | os.PathLike[str], samples: int = 65536) -> Iterator[Recording]:
     """The log in chunks of up to `samples` rows (the truth file is read whole: it is small)."""
     imu = _imu_csv(Path(path))
+    if _float_stamps(imu):  # edited in a spreadsheet: the declared reader warns and reads it
+        yield from _iter_float_stamped(imu, samples)
+        return
     truth = imu.parent.parent / "state_groundtruth_estimate0" / "data.csv"
     gt_t, gt = _table(truth, TRUTH_COLUMNS) if truth.is_file() else (None, None)
     t0 = None

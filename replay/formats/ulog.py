@@ -1,0 +1,174 @@
+"""PX4 ULog files (`*.ulg`), read with pyulog.
+
+The IMU is `sensor_combined` (gyro rad/s at its stamp, accelerometer m/s² at its relative stamp,
+both in PX4's body FRD frame), or with `instance=N` one `sensor_gyro` / `sensor_accel` instance at
+its full rate (the accelerometer interpolated onto the gyro's stamps). The magnetometer is
+`sensor_mag` (instance `mag_instance`, default 0; gauss, read as µT), or the field older logs keep
+in `sensor_combined` (`magnetometer_ga`), held from its latest sample at or before each IMU stamp.
+The reference is EKF2's `vehicle_attitude.q` (w first, body FRD to NED), slerped onto the IMU
+stamps and turned into body FRD to our ENU world, so a replay scores against EKF2. The body frame
+is the recording's own (FRD); nothing is re-axed. EKF2 references heading to true north (it applies
+the declination), our filter to magnetic north: the heading error holds the declination.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+
+import numpy as np
+
+from replay.recording import Recording
+
+GAUSS_TO_UT = 100.0
+# ENU from NED: (north, east, down) are ENU's (y, x, -z), a half turn about (x + y) / √2.
+ENU_FROM_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
+_RELATIVE_INVALID = 2**31 - 1  # PX4's RELATIVE_TIMESTAMP_INVALID
+_TOPICS = ["sensor_combined", "sensor_gyro", "sensor_accel", "sensor_mag", "vehicle_attitude"]
+
+
+def _load(path: str):
+    try:
+        from pyulog import ULog
+    except ImportError:
+        raise ValueError(
+            f"{path}: reading PX4 ULog needs pyulog (pip install 'orient-imu[ulog]')"
+        ) from None
+    try:
+        return ULog(path, message_name_filter_list=_TOPICS)
+    except Exception as exc:  # pyulog raises bare exceptions on a damaged file
+        raise ValueError(f"{path}: not a readable PX4 ULog ({type(exc).__name__}: {exc})") from None
+
+
+def _topic(ulog, path: str, name: str, instance: int = 0, required: bool = True):
+    for d in ulog.data_list:
+        if d.name == name and d.multi_id == instance:
+            return d.data
+    if not required:
+        return None
+    have = sorted({f"{d.name}[{d.multi_id}]" for d in ulog.data_list})
+    raise ValueError(
+        f"{path}: no {name} instance {instance} in the log (it has: {', '.join(have) or 'none'})"
+    )
+
+
+def _fields(data: dict, path: str, topic: str, names: list[str]) -> np.ndarray:
+    missing = [n for n in names if n not in data]
+    if missing:
+        raise ValueError(f"{path}: {topic} has no field {missing[0]} (fields: {', '.join(data)})")
+    return np.column_stack([np.asarray(data[n], dtype=np.float64) for n in names])
+
+
+def _stamps(data: dict, prefer_sample: bool = True) -> np.ndarray:
+    key = "timestamp_sample" if prefer_sample and "timestamp_sample" in data else "timestamp"
+    return np.asarray(data[key], dtype=np.int64)
+
+
+def _held(t_src: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """v's latest sample at or before each t (NaN before the first): what a causal filter had."""
+    idx = np.searchsorted(t_src, t, side="right") - 1
+    out = np.full((t.size, v.shape[1]), np.nan)
+    ok = idx >= 0
+    out[ok] = v[idx[ok]]
+    return out
+
+
+def _interp(t_src: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.interp(t, t_src, v[:, k]) for k in range(v.shape[1])])
+
+
+def _reference(att: dict, path: str, t: np.ndarray) -> np.ndarray:
+    """EKF2's attitude at the IMU stamps t (µs), body FRD to ENU; NaN outside its span."""
+    from estimator import rotation
+
+    ta = _stamps(att)
+    q = _fields(att, path, "vehicle_attitude", [f"q[{k}]" for k in range(4)])
+    order = np.argsort(ta, kind="stable")
+    ta, q = ta[order], q[order]
+    out = np.full((t.size, 4), np.nan)
+    inside = (t >= ta[0]) & (t <= ta[-1])
+    j = np.clip(np.searchsorted(ta, t[inside], side="right") - 1, 0, ta.size - 2)
+    span = (ta[j + 1] - ta[j]).astype(np.float64)
+    u = np.where(span > 0, (t[inside] - ta[j]) / np.where(span > 0, span, 1.0), 0.0)
+    out[inside] = rotation.slerp(q[j], q[j + 1], u)
+    return rotation.multiply(ENU_FROM_NED, out)
+
+
+def read_ulog(
+    path: str | os.PathLike[str], instance: int | None = None, mag_instance: int | None = None
+) -> Recording:
+    """The whole log (see the module docstring)."""
+    path = os.fspath(path)
+    ulog = _load(path)
+    combined = None if instance is not None else _topic(ulog, path, "sensor_combined", 0, False)
+    mag = t_mag = None
+    if combined is not None:
+        source = "sensor_combined"
+        t = _stamps(combined, prefer_sample=False)
+        gyr = _fields(combined, path, source, [f"gyro_rad[{k}]" for k in range(3)])
+        acc = _fields(combined, path, source, [f"accelerometer_m_s2[{k}]" for k in range(3)])
+        rel = np.asarray(combined.get("accelerometer_timestamp_relative", np.zeros(t.size)))
+        if np.any(rel != 0):  # the accelerometer's own stamps, onto the gyro's
+            ok = rel != _RELATIVE_INVALID
+            acc = _interp(t[ok] + rel[ok].astype(np.int64), acc[ok], t)
+        if "magnetometer_ga[0]" in combined:
+            rel = np.asarray(combined.get("magnetometer_timestamp_relative", np.zeros(t.size)))
+            ok = rel != _RELATIVE_INVALID
+            t_mag = t[ok] + rel[ok].astype(np.int64)
+            mag = _fields(combined, path, source, [f"magnetometer_ga[{k}]" for k in range(3)])[ok]
+    else:
+        k = instance or 0
+        if instance is None and _topic(ulog, path, "sensor_gyro", 0, False) is None:
+            have = sorted({f"{d.name}[{d.multi_id}]" for d in ulog.data_list})
+            raise ValueError(
+                f"{path}: no IMU data: neither sensor_combined nor sensor_gyro/sensor_accel "
+                f"(it has: {', '.join(have) or 'none'})"
+            )
+        source = f"sensor_gyro[{k}] + sensor_accel[{k}]"
+        g = _topic(ulog, path, "sensor_gyro", k)
+        a = _topic(ulog, path, "sensor_accel", k)
+        t = _stamps(g)
+        gyr = _fields(g, path, "sensor_gyro", ["x", "y", "z"])
+        acc = _interp(_stamps(a), _fields(a, path, "sensor_accel", ["x", "y", "z"]), t)
+    m = _topic(ulog, path, "sensor_mag", mag_instance or 0, required=mag_instance is not None)
+    if m is not None:
+        t_mag, mag = _stamps(m), _fields(m, path, "sensor_mag", ["x", "y", "z"])
+    if t.size == 0:
+        raise ValueError(f"{path}: {source} has no samples")
+    if mag is not None:
+        order = np.argsort(t_mag, kind="stable")
+        mag = _held(t_mag[order], mag[order], t) * GAUSS_TO_UT
+    att = _topic(ulog, path, "vehicle_attitude", 0, required=False)
+    quat = _reference(att, path, t) if att is not None and len(att["timestamp"]) > 1 else None
+    t_ns = t * 1000
+    dt = np.diff(t_ns)
+    return Recording(
+        t=(t_ns - t_ns[0]).astype(np.float64) / 1e9,
+        gyr=gyr,
+        acc=acc,
+        mag=mag,
+        quat=quat,
+        rate_hz=float(1e9 / np.median(dt)) if dt.size else float("nan"),
+        meta={
+            "source": path,
+            "format": "ulog",
+            "imu": source,
+            "t_ns": t_ns,
+            "t0_ns": int(t_ns[0]),
+            "body": "FRD (PX4's body frame, as logged)",
+            "world": "ENU (EKF2's NED turned)",
+            "reference": "EKF2 vehicle_attitude" if quat is not None else None,
+        },
+    )
+
+
+def iter_ulog(
+    path: str | os.PathLike[str],
+    samples: int = 65536,
+    instance: int | None = None,
+    mag_instance: int | None = None,
+) -> Iterator[Recording]:
+    """`read_ulog` in chunks of up to `samples` (pyulog reads the whole file first)."""
+    from replay.formats.align import chunks_of
+
+    yield from chunks_of(read_ulog(path, instance, mag_instance), samples)
