@@ -40,6 +40,9 @@ class ReplayOptions:
     output: str | None = None  # a file for one log; a folder for many
     output_suffix: str = ".csv"
     plot: str | None = None  # a PNG for one log; a folder for many
+    layout: str | None = None  # a declared CSV layout: a built-in, a .toml or key=value; ...
+    instance: int | None = None  # ulog / ardupilot: which IMU instance
+    mag_instance: int | None = None  # ulog / ardupilot: which magnetometer instance
 
 
 def expand(inputs: list[str]) -> list[str]:
@@ -77,9 +80,14 @@ def _is_single_log(p: Path) -> bool:
 
 
 def replay_one(
-    path: str, options: ReplayOptions, output: str | None = None, plot: str | None = None
+    path: str,
+    options: ReplayOptions,
+    output: str | None = None,
+    plot: str | None = None,
+    progress: bool = False,
 ):
-    """Replay one log (streaming, see `runner.replay_log`); returns (summary dict, LogReplay)."""
+    """Replay one log (streaming, see `runner.replay_log`); returns (summary dict, LogReplay).
+    `progress`: a bar on a terminal (a single log; many logs have their own bar)."""
     from replay import runner
     from replay.formats.can_log import layout_from_spec
 
@@ -105,7 +113,12 @@ def replay_one(
         output=output,
         calibrate=calibrate,
         params=dict(options.filter_params),
-        progress=False,
+        progress=progress,
+        reader_options={
+            k: getattr(options, k)
+            for k in ("layout", "instance", "mag_instance")
+            if getattr(options, k) is not None
+        },
     )
     if plot:
         from replay import plots
@@ -119,6 +132,7 @@ def replay_one(
         "errors_deg": replay.errors_deg,
         "final_gyro_bias_rad_s": replay.final_bias.tolist(),
         "skipped": replay.skipped,
+        "non_finite": replay.non_finite,
         "notes": replay.notes,
         "output": output,
     }

@@ -75,7 +75,9 @@ def _causal(rec: Recording, mag, params, progress: bool) -> OrientationEstimate:
         TextColumn("{task.completed:,}/{task.total:,} samples"),
         TimeRemainingColumn(),
     )
-    with Progress(*columns, disable=not progress, transient=True) as bar:
+    with Progress(
+        *columns, disable=not _on_terminal(progress), transient=True, console=Console(stderr=True)
+    ) as bar:
         task = bar.add_task("replay", total=n)
         for i in range(0, n, CHUNK):
             j = min(i + CHUNK, n)
@@ -144,6 +146,9 @@ class LogReplay:
     has_mag: bool
     notes: list[str]
     trace: Trace
+    # per sensor ("gyr", "acc", "mag"): samples with a non-finite value; only that sensor's
+    # sample is dropped, the others' are used
+    non_finite: dict[str, int] | None = None
     # s the gyro lags the log's reference (replay.delay), from its first DELAY_SAMPLES samples
     # with a reference; None without one (or when it cannot be told: too little motion)
     gyro_delay_s: float | None = None
@@ -189,13 +194,15 @@ def replay_log(
     params: dict[str, float] | None = None,
     progress: bool = True,
     threads: bool = True,
+    reader_options: dict | None = None,
 ) -> LogReplay:
     """Replay the log at `path`, streaming (the smoother, `offline`, needs the whole log in memory).
 
     `calibrate(recording) -> recording` is applied to every chunk first; `output` (.csv or .mcap)
     receives the samples and estimates chunk by chunk. With `threads`, reading (and checking) runs
     a chunk or two ahead of the filter and writing a chunk or two behind it, each in a thread
-    (`replay.pipeline`); the results and the output are the same as without.
+    (`replay.pipeline`); the results and the output are the same as without. `reader_options`
+    go to the format's reader (`layout`, `instance`, `mag_instance`: see `replay.formats.read`).
     """
     from replay import formats, pipeline
 
@@ -203,7 +210,12 @@ def replay_log(
     start = time.perf_counter()
     if offline:
         rec = formats.read(
-            path, format=format, topic=topic, mag_topic=mag_topic, can_layout=can_layout
+            path,
+            format=format,
+            topic=topic,
+            mag_topic=mag_topic,
+            can_layout=can_layout,
+            **(reader_options or {}),
         )
         chunks = [rec]
     else:
@@ -214,6 +226,7 @@ def replay_log(
             mag_topic=mag_topic,
             samples=CHUNK,
             can_layout=can_layout,
+            **(reader_options or {}),
         )
     f = OrientationFilter(**params)
     scores = metrics.RmseAccumulator()
@@ -222,6 +235,7 @@ def replay_log(
     traces: list[Trace] = []
     notes: list[str] = []
     n = rest = skipped = 0
+    non_finite = {"gyr": 0, "acc": 0, "mag": 0}
     t_first = t_last = None
     truth = has_mag = heading_free = False
     est = None
@@ -237,7 +251,12 @@ def replay_log(
     reader = writer = None
     try:
         with (
-            Progress(*columns, disable=not progress, transient=True) as bar,
+            Progress(
+                *columns,
+                disable=not _on_terminal(progress),
+                transient=True,
+                console=Console(stderr=True),
+            ) as bar,
             warnings.catch_warnings(record=True) as caught,
         ):
             warnings.simplefilter("always")  # a reader's warning (a cut-off file) becomes a note
@@ -281,6 +300,10 @@ def replay_log(
                 t_first = chunk.t[0] if t_first is None else t_first
                 t_last = chunk.t[-1]
                 n += len(chunk)
+                for name in non_finite:
+                    value = getattr(logged, name)
+                    if value is not None:
+                        non_finite[name] += int((~np.isfinite(value).all(axis=1)).sum())
                 rest += int(est.rest.sum())
                 skipped += int(est.skipped.sum())
                 bar.update(task, completed=n)
@@ -308,10 +331,16 @@ def replay_log(
         final_std=est.attitude_std[-1],
         rest_fraction=rest / n,
         skipped=skipped,
+        non_finite=non_finite,
         has_mag=has_mag,
         notes=sorted(set(notes)),
         trace=Trace.join(traces),
     )
+
+
+def _on_terminal(progress: bool) -> bool:
+    """A progress bar only when asked and stderr is a terminal: quiet when piped or logged."""
+    return progress and Console(stderr=True).is_terminal
 
 
 def _gyro_delay(parts: list[tuple]) -> tuple[float | None, float | None]:
@@ -359,14 +388,23 @@ def print_summary(replay: LogReplay, title: str = "", console: Console | None = 
     table.add_column("value", justify="right")
     table.add_row("samples", f"{replay.samples:,} over {replay.duration_s:.1f} s")
     table.add_row("speed (read, estimate, write)", f"{replay.samples_per_s / 1e6:.2f} M samples/s")
-    table.add_row("magnetometer", "used" if replay.has_mag else "none (6D)")
+    lost = replay.non_finite or {}
+    for key, name in (("gyr", "gyroscope"), ("acc", "accelerometer"), ("mag", "magnetometer")):
+        # only that sensor's sample is dropped: say which, not "samples lost"
+        nan = f"{lost[key]:,} of {replay.samples:,} samples NaN" if lost.get(key) else ""
+        if key == "mag":
+            table.add_row(
+                name, "; ".join(filter(None, ["used" if replay.has_mag else "none (6D)", nan]))
+            )
+        elif nan:
+            table.add_row(name, nan)
     bias = np.rad2deg(replay.final_bias)
     table.add_row("final gyro bias °/s", np.array2string(bias, precision=3, suppress_small=True))
     std = np.rad2deg(replay.final_std)
     table.add_row("final attitude 1σ °", np.array2string(std, precision=3, suppress_small=True))
     table.add_row("at rest", f"{100 * replay.rest_fraction:.0f} % of samples")
-    if replay.skipped:
-        table.add_row("skipped samples", f"{replay.skipped:,} (non-finite or saturated)")
+    if replay.skipped and not any(lost.values()):
+        table.add_row("skipped samples", f"{replay.skipped:,} (saturated)")
     if replay.errors_deg is not None:
         for key in ("total", "heading", "inclination"):
             if key in replay.errors_deg:

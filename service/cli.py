@@ -63,7 +63,8 @@ def _add_replay(sub) -> None:
         help="run the estimator over recorded logs",
         description="Run the orientation filter over one log (or many, in parallel) and print a "
         "summary, with errors against ground truth when the log has it. Formats: CSV, EuRoC, "
-        "MCAP, ROS 1 / ROS 2 bags, BROAD HDF5 (chosen by suffix, or --format).",
+        "MCAP, ROS 1 / ROS 2 bags, BROAD HDF5, CAN logs, PX4 ULog, ArduPilot DataFlash, any CSV "
+        "with --layout (chosen by suffix and content, or --format).",
     )
     p.add_argument(
         "logs", nargs="+", metavar="LOG", help="log files, globs, bag folders or folders of logs"
@@ -94,6 +95,14 @@ def _add_replay(sub) -> None:
     p.add_argument(
         "--can-signals", metavar="MAP", help="with a .dbc: gyr.x=MSG.SIGNAL,...,acc.z=MSG.SIGNAL"
     )
+    p.add_argument(
+        "--layout",
+        metavar="LAYOUT",
+        help="a CSV's columns and units: xio-fusion, x-imu, FILE.toml or 'time=COL; time_unit=ms; "
+        "gyr=X,Y,Z; gyr_unit=deg/s; acc=X,Y,Z; acc_unit=g; mag=X,Y,Z; mag_unit=uT' (README)",
+    )
+    p.add_argument("--instance", type=int, help="ulog / ardupilot: the IMU instance to read")
+    p.add_argument("--mag-instance", type=int, help="ulog / ardupilot: the magnetometer instance")
     p.add_argument("--jobs", type=int, default=None, help="parallel processes for many logs")
     p.add_argument("--dask", metavar="SCHEDULER", help="run on this Dask scheduler instead")
     p.add_argument("--summary", metavar="JSON", help="write the results as JSON here")
@@ -199,9 +208,12 @@ def _run_replay(args) -> int:
         output=args.output,
         output_suffix=args.suffix,
         plot=args.plot,
+        layout=args.layout,
+        instance=args.instance,
+        mag_instance=args.mag_instance,
     )
     if not many:
-        summary, replay = batch.replay_one(paths[0], options, args.output, args.plot)
+        summary, replay = batch.replay_one(paths[0], options, args.output, args.plot, progress=True)
         for note in summary["notes"]:
             print(f"note: {note}")
         runner.print_summary(replay, title=paths[0])

@@ -453,13 +453,16 @@ def _mag_report(p):
 def fit_magnetometer(
     mag: np.ndarray, det: StillDetection, max_samples: int = 2048
 ) -> MagFit | None:
-    """Sphere fit of hard and soft iron over (a decimated copy of) every sample."""
-    stride = max(1, -(-mag.shape[0] // max_samples))
-    m = mag[::stride]
+    """Sphere fit of hard and soft iron over (a decimated copy of) every finite sample."""
+    finite = np.isfinite(mag).all(axis=1)  # a lost magnetometer sample is only that one lost
+    stride = max(1, -(-int(finite.sum()) // max_samples))
+    m = mag[finite][::stride]
     n = m.shape[0]
     # per-sample noise from the still poses (µT per axis)
     still_std = [
-        np.std(mag[iv.start : iv.stop], axis=0).mean() for iv in det.intervals if iv.n > 10
+        np.std(v[np.isfinite(v).all(axis=1)], axis=0).mean()
+        for v in (mag[iv.start : iv.stop] for iv in det.intervals)
+        if np.isfinite(v).all(axis=1).sum() > 10
     ]
     sigma = max(float(np.median(still_std)) if still_std else 0.1, 1e-3)
     b0 = 0.5 * (m.max(axis=0) + m.min(axis=0))

@@ -187,8 +187,10 @@ def _check_arrays(t, gyr, acc, mag):
         a = np.asarray(a, dtype=np.float64)
         if a.shape != (t.shape[0], 3):
             raise CalibrationError(f"{name} must have shape ({t.shape[0]}, 3), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            bad = int(np.sum(~np.isfinite(a).all(axis=1)))
+        bad = int(np.sum(~np.isfinite(a).all(axis=1)))
+        if name == "mag" and bad and t.shape[0] - bad >= 10:
+            pass  # a magnetometer sample lost drops only that sample: the fits use the rest
+        elif bad:
             raise CalibrationError(
                 f"{name} has {bad} non-finite samples; drop them before calibrating"
             )
@@ -302,6 +304,12 @@ def detect_still(
     )
 
 
+def _finite_mean(v: np.ndarray) -> np.ndarray:
+    """The mean of the finite rows of v (N, 3); NaN when none is."""
+    ok = np.isfinite(v).all(axis=1)
+    return v[ok].mean(axis=0) if ok.any() else np.full(v.shape[1], np.nan)
+
+
 def _interval(t, gyr, acc, mag, s0: int, s1: int) -> StillInterval:
     n = s1 - s0
     a, g = acc[s0:s1], gyr[s0:s1]
@@ -314,7 +322,7 @@ def _interval(t, gyr, acc, mag, s0: int, s1: int) -> StillInterval:
         acc_cov_mean=np.cov(a, rowvar=False) / n,
         gyr_mean=g.mean(axis=0),
         gyr_cov_mean=np.cov(g, rowvar=False) / n,
-        mag_mean=None if mag is None else mag[s0:s1].mean(axis=0),
+        mag_mean=None if mag is None else _finite_mean(mag[s0:s1]),
     )
 
 

@@ -14,7 +14,6 @@ imported only when the format is used, so `orient` starts without numba, pyulog 
 | `broad` | BROAD trials `*.hdf5` / `*.h5`, with their optical ground truth | `replay.broad` |
 | `can` | CAN logs `*.blf`, `*.asc`, `*.trc`, `*.log`, python-can's `*.csv`; `can_layout=` | `can_log` |
 | `ulog` | PX4 ULog `*.ulg` (pyulog): sensor_combined / sensor_gyro+accel, sensor_mag, EKF2 | `ulog` |
-| `ardupilot` | ArduPilot DataFlash `*.bin` (pymavlink's DFReader): IMU, MAG, ATT | `ardupilot` |
 | `declared` | any CSV with a `layout=` (columns and units), or an x-io header it recognises | `declared` |
 
 A new format is one module with an `iter_*(path, samples=..., **options)` generator of
@@ -86,7 +85,6 @@ REGISTRY: tuple[Format, ...] = (
     Format("can", "replay.formats.can_log:iter_can", (".blf", ".asc", ".trc", ".log"),
            (".csv",), "replay.formats.can_log:is_can_csv", {"can_layout": "layout"}),
     Format("ulog", "replay.formats.ulog:iter_ulog", (".ulg",), options=_INSTANCE),
-    Format("ardupilot", "replay.formats.ardupilot:iter_dataflash", (".bin",), options=_INSTANCE),
     Format("declared", "replay.formats.declared:iter_declared", (), (".csv", ".txt"),
            "replay.formats.declared:is_known", {"layout": "layout"}),
 )  # fmt: skip
