@@ -131,7 +131,7 @@ def read(
     """Read a whole recording. `topic` / `mag_topic` choose among several Imu / MagneticField
     topics (mcap, rosbag); `can_layout` decodes CAN logs (see `can_log.layout_from_spec`);
     `layout` declares a CSV's columns and units (`declared.layout_from_spec`); `instance` /
-    `mag_instance` pick a multi-instance sensor (ulog, ardupilot)."""
+    `mag_instance` pick a multi-instance sensor (ulog)."""
     name = _format_of(path, format, options)
     options.update(topic=topic, mag_topic=mag_topic, can_layout=can_layout)
     _check_options(path, name, options)
