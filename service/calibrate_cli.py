@@ -152,6 +152,13 @@ def run_calibrate(args) -> int:
     with _progress(console) as bar:
         task = bar.add_task(f"reading {args.log}", total=1.0)
         rec = _read(args.log)
+        if rec.mag is not None and not args.no_mag:
+            lost = int((~np.isfinite(rec.mag).all(axis=1)).sum())
+            if lost:  # only those magnetometer samples are left out, not the IMU's
+                console.print(
+                    f"magnetometer: {lost:,} of {len(rec):,} samples NaN (left out of its fit; "
+                    "the gyro and accelerometer samples are all used)"
+                )
         bar.update(task, description="loading JAX and optimistix", completed=0.0)
         from estimator.calibration import fit
 
