@@ -41,8 +41,8 @@ class ReplayOptions:
     output_suffix: str = ".csv"
     plot: str | None = None  # a PNG for one log; a folder for many
     layout: str | None = None  # a declared CSV layout: a built-in, a .toml or key=value; ...
-    instance: int | None = None  # ulog: which IMU instance
-    mag_instance: int | None = None  # ulog: which magnetometer instance
+    instance: int | None = None  # ulog / ardupilot: which IMU instance
+    mag_instance: int | None = None  # ulog / ardupilot: which magnetometer instance
 
 
 def expand(inputs: list[str]) -> list[str]:

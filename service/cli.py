@@ -101,8 +101,8 @@ def _add_replay(sub) -> None:
         help="a CSV's columns and units: xio-fusion, x-imu, FILE.toml or 'time=COL; time_unit=ms; "
         "gyr=X,Y,Z; gyr_unit=deg/s; acc=X,Y,Z; acc_unit=g; mag=X,Y,Z; mag_unit=uT' (README)",
     )
-    p.add_argument("--instance", type=int, help="ulog: the IMU instance to read")
-    p.add_argument("--mag-instance", type=int, help="ulog: the magnetometer instance")
+    p.add_argument("--instance", type=int, help="ulog / ardupilot: the IMU instance to read")
+    p.add_argument("--mag-instance", type=int, help="ulog / ardupilot: the magnetometer instance")
     p.add_argument("--jobs", type=int, default=None, help="parallel processes for many logs")
     p.add_argument("--dask", metavar="SCHEDULER", help="run on this Dask scheduler instead")
     p.add_argument("--summary", metavar="JSON", help="write the results as JSON here")

@@ -14,6 +14,7 @@ imported only when the format is used, so `orient` starts without numba, pyulog 
 | `broad` | BROAD trials `*.hdf5` / `*.h5`, with their optical ground truth | `replay.broad` |
 | `can` | CAN logs `*.blf`, `*.asc`, `*.trc`, `*.log`, python-can's `*.csv`; `can_layout=` | `can_log` |
 | `ulog` | PX4 ULog `*.ulg` (pyulog): sensor_combined / sensor_gyro+accel, sensor_mag, EKF2 | `ulog` |
+| `ardupilot` | ArduPilot DataFlash `*.bin` (pymavlink's DFReader): IMU, MAG, ATT | `ardupilot` |
 | `declared` | any CSV with a `layout=` (columns and units), or an x-io header it recognises | `declared` |
 
 A new format is one module with an `iter_*(path, samples=..., **options)` generator of
@@ -85,6 +86,7 @@ REGISTRY: tuple[Format, ...] = (
     Format("can", "replay.formats.can_log:iter_can", (".blf", ".asc", ".trc", ".log"),
            (".csv",), "replay.formats.can_log:is_can_csv", {"can_layout": "layout"}),
     Format("ulog", "replay.formats.ulog:iter_ulog", (".ulg",), options=_INSTANCE),
+    Format("ardupilot", "replay.formats.ardupilot:iter_dataflash", (".bin",), options=_INSTANCE),
     Format("declared", "replay.formats.declared:iter_declared", (), (".csv", ".txt"),
            "replay.formats.declared:is_known", {"layout": "layout"}),
 )  # fmt: skip
@@ -131,7 +133,7 @@ def read(
     """Read a whole recording. `topic` / `mag_topic` choose among several Imu / MagneticField
     topics (mcap, rosbag); `can_layout` decodes CAN logs (see `can_log.layout_from_spec`);
     `layout` declares a CSV's columns and units (`declared.layout_from_spec`); `instance` /
-    `mag_instance` pick a multi-instance sensor (ulog)."""
+    `mag_instance` pick a multi-instance sensor (ulog, ardupilot)."""
     name = _format_of(path, format, options)
     options.update(topic=topic, mag_topic=mag_topic, can_layout=can_layout)
     _check_options(path, name, options)

@@ -169,3 +169,46 @@ def chunks_of(rec: Recording, samples: int) -> Iterator[Recording]:
         if "t_ns" in meta:
             meta["t_ns"] = meta["t_ns"][s]
         yield replace(rec, **cut, meta=meta)
+
+
+# ENU from NED: (north, east, down) are ENU's (y, x, -z), a half turn about (x + y) / √2.
+ENU_FROM_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
+
+
+def enu_from_ned(q: np.ndarray) -> np.ndarray:
+    """(N, 4) body-to-NED quaternions [w, x, y, z] as body-to-ENU (the body frame unchanged)."""
+    from estimator import rotation
+
+    return rotation.multiply(ENU_FROM_NED, q)
+
+
+def held(t_src: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """v's latest sample at or before each t (NaN before the first): what a causal filter had.
+    t_src (M,) sorted, v (M, k), t (N,) in the same unit."""
+    idx = np.searchsorted(t_src, t, side="right") - 1
+    out = np.full((t.size, v.shape[1]), np.nan)
+    ok = idx >= 0
+    out[ok] = v[idx[ok]]
+    return out
+
+
+def interp(t_src: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """v (M, k) linearly interpolated onto t (N,) (held at the ends)."""
+    return np.column_stack([np.interp(t, t_src, v[:, k]) for k in range(v.shape[1])])
+
+
+def slerp_onto(t_src: np.ndarray, q: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Quaternions q (M, 4) at t_src slerped onto t (N,); NaN outside t_src's span."""
+    from estimator import rotation
+
+    order = np.argsort(t_src, kind="stable")
+    ta, q = t_src[order], q[order]
+    out = np.full((t.size, 4), np.nan)
+    if ta.size < 2:
+        return out
+    inside = (t >= ta[0]) & (t <= ta[-1])
+    j = np.clip(np.searchsorted(ta, t[inside], side="right") - 1, 0, ta.size - 2)
+    span = (ta[j + 1] - ta[j]).astype(np.float64)
+    u = np.where(span > 0, (t[inside] - ta[j]) / np.where(span > 0, span, 1.0), 0.0)
+    out[inside] = rotation.slerp(q[j], q[j + 1], u)
+    return out

@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from replay.formats import align
 from replay.recording import Recording
 
 G = 9.80665
@@ -51,8 +52,6 @@ GYR_UNITS = {"rad/s": 1.0, "deg/s": np.pi / 180.0, "°/s": np.pi / 180.0, "dps":
 ACC_UNITS = {"m/s2": 1.0, "m/s²": 1.0, "g": G, "mg": G / 1000.0, "counts": 1.0}
 MAG_UNITS = {"ut": 1.0, "µt": 1.0, "gauss": 100.0, "g": 100.0, "mgauss": 0.1, "nt": 1e-3,
              "counts": 1.0}  # fmt: skip
-# The reference's world -> ENU: NED's (north, east, down) are ENU's (y, x, -z), 180° about x+y.
-_ENU_FROM_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
 
 
 @dataclass(frozen=True)
@@ -242,9 +241,7 @@ def iter_declared(
 ) -> Iterator[Recording]:
     """The table at `path` read by `layout` (see `layout_from_spec`; None: from its header), in
     chunks of up to `samples` rows. The whole table is parsed first: these are small logs."""
-    from replay.formats.align import chunks_of
-
-    yield from chunks_of(read_declared(path, layout), samples)
+    yield from align.chunks_of(read_declared(path, layout), samples)
 
 
 def read_declared(path: str | os.PathLike[str], layout=None) -> Recording:
@@ -285,9 +282,7 @@ def read_declared(path: str | os.PathLike[str], layout=None) -> Recording:
     mag = block(3, MAG_UNITS[_unit_key(layout.mag_unit)]) if layout.mag else None
     quat = block(4, 1.0) if layout.quat else None
     if quat is not None and layout.quat_world == "ned":
-        from estimator import rotation
-
-        quat = rotation.multiply(_ENU_FROM_NED, quat)
+        quat = align.enu_from_ned(quat)
     dt = np.diff(t_ns)
     rate = layout.rate_hz or (float(1e9 / np.median(dt)) if dt.size else float("nan"))
     t0 = int(t_ns[0])

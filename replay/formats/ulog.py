@@ -18,11 +18,10 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from replay.formats import align
 from replay.recording import Recording
 
 GAUSS_TO_UT = 100.0
-# ENU from NED: (north, east, down) are ENU's (y, x, -z), a half turn about (x + y) / √2.
-ENU_FROM_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
 _RELATIVE_INVALID = 2**31 - 1  # PX4's RELATIVE_TIMESTAMP_INVALID
 _TOPICS = ["sensor_combined", "sensor_gyro", "sensor_accel", "sensor_mag", "vehicle_attitude"]
 
@@ -64,34 +63,10 @@ def _stamps(data: dict, prefer_sample: bool = True) -> np.ndarray:
     return np.asarray(data[key], dtype=np.int64)
 
 
-def _held(t_src: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """v's latest sample at or before each t (NaN before the first): what a causal filter had."""
-    idx = np.searchsorted(t_src, t, side="right") - 1
-    out = np.full((t.size, v.shape[1]), np.nan)
-    ok = idx >= 0
-    out[ok] = v[idx[ok]]
-    return out
-
-
-def _interp(t_src: np.ndarray, v: np.ndarray, t: np.ndarray) -> np.ndarray:
-    return np.column_stack([np.interp(t, t_src, v[:, k]) for k in range(v.shape[1])])
-
-
 def _reference(att: dict, path: str, t: np.ndarray) -> np.ndarray:
     """EKF2's attitude at the IMU stamps t (µs), body FRD to ENU; NaN outside its span."""
-    from estimator import rotation
-
-    ta = _stamps(att)
     q = _fields(att, path, "vehicle_attitude", [f"q[{k}]" for k in range(4)])
-    order = np.argsort(ta, kind="stable")
-    ta, q = ta[order], q[order]
-    out = np.full((t.size, 4), np.nan)
-    inside = (t >= ta[0]) & (t <= ta[-1])
-    j = np.clip(np.searchsorted(ta, t[inside], side="right") - 1, 0, ta.size - 2)
-    span = (ta[j + 1] - ta[j]).astype(np.float64)
-    u = np.where(span > 0, (t[inside] - ta[j]) / np.where(span > 0, span, 1.0), 0.0)
-    out[inside] = rotation.slerp(q[j], q[j + 1], u)
-    return rotation.multiply(ENU_FROM_NED, out)
+    return align.enu_from_ned(align.slerp_onto(_stamps(att), q, t))
 
 
 def read_ulog(
@@ -110,7 +85,7 @@ def read_ulog(
         rel = np.asarray(combined.get("accelerometer_timestamp_relative", np.zeros(t.size)))
         if np.any(rel != 0):  # the accelerometer's own stamps, onto the gyro's
             ok = rel != _RELATIVE_INVALID
-            acc = _interp(t[ok] + rel[ok].astype(np.int64), acc[ok], t)
+            acc = align.interp(t[ok] + rel[ok].astype(np.int64), acc[ok], t)
         if "magnetometer_ga[0]" in combined:
             rel = np.asarray(combined.get("magnetometer_timestamp_relative", np.zeros(t.size)))
             ok = rel != _RELATIVE_INVALID
@@ -129,7 +104,7 @@ def read_ulog(
         a = _topic(ulog, path, "sensor_accel", k)
         t = _stamps(g)
         gyr = _fields(g, path, "sensor_gyro", ["x", "y", "z"])
-        acc = _interp(_stamps(a), _fields(a, path, "sensor_accel", ["x", "y", "z"]), t)
+        acc = align.interp(_stamps(a), _fields(a, path, "sensor_accel", ["x", "y", "z"]), t)
     m = _topic(ulog, path, "sensor_mag", mag_instance or 0, required=mag_instance is not None)
     if m is not None:
         t_mag, mag = _stamps(m), _fields(m, path, "sensor_mag", ["x", "y", "z"])
@@ -137,7 +112,7 @@ def read_ulog(
         raise ValueError(f"{path}: {source} has no samples")
     if mag is not None:
         order = np.argsort(t_mag, kind="stable")
-        mag = _held(t_mag[order], mag[order], t) * GAUSS_TO_UT
+        mag = align.held(t_mag[order], mag[order], t) * GAUSS_TO_UT
     att = _topic(ulog, path, "vehicle_attitude", 0, required=False)
     quat = _reference(att, path, t) if att is not None and len(att["timestamp"]) > 1 else None
     t_ns = t * 1000
@@ -169,6 +144,4 @@ def iter_ulog(
     mag_instance: int | None = None,
 ) -> Iterator[Recording]:
     """`read_ulog` in chunks of up to `samples` (pyulog reads the whole file first)."""
-    from replay.formats.align import chunks_of
-
-    yield from chunks_of(read_ulog(path, instance, mag_instance), samples)
+    yield from align.chunks_of(read_ulog(path, instance, mag_instance), samples)

@@ -5,19 +5,14 @@ spreadsheet (EuRoC MH01 imu0, via kalebburnham/IMU-Research), with the bad-input
 import csv
 import math
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from replay import formats, runner
 from replay.formats import declared
+from tests.real_data import REAL
 
-REAL = next(
-    (p / "shared" / "data" / "real" for p in Path(__file__).resolve().parents
-     if (p / "shared" / "data" / "real").is_dir()),
-    Path("shared/data/real"),
-)  # fmt: skip
 real = pytest.mark.skipif(
     not REAL.is_dir(), reason="the shared real logs are beside the repository"
 )

@@ -2,19 +2,14 @@
 magnetometer is NaN in half its messages: CCNYRoboticsLab/imu_tools, BSD) and in calibration."""
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from rich.console import Console
 
 from replay import runner, synthetic
+from tests.real_data import REAL
 
-REAL = next(
-    (p / "shared" / "data" / "real" for p in Path(__file__).resolve().parents
-     if (p / "shared" / "data" / "real").is_dir()),
-    Path("shared/data/real"),
-)  # fmt: skip
 BAG = REAL / "phidgets_imu_upside_down.bag"
 
 

@@ -1,21 +1,14 @@
 """PX4 ULog through `replay.formats`: pyulog's own sample log (PX4/pyulog test/sample.ulg,
 BSD-3-Clause), its EKF2 attitude as the reference, checked against scipy and against gravity."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from pyulog import ULog
 from scipy.spatial.transform import Rotation, Slerp
 
 from replay import formats, runner
+from tests.real_data import REAL
 
-# The shared real logs sit beside the repository (beside /work/main, or above a worktree).
-REAL = next(
-    (p / "shared" / "data" / "real" for p in Path(__file__).resolve().parents
-     if (p / "shared" / "data" / "real").is_dir()),
-    Path("shared/data/real"),
-)  # fmt: skip
 ULG = REAL / "px4_sample.ulg"
 pytestmark = pytest.mark.skipif(
     not ULG.exists(), reason="the shared real logs are beside the repository"
@@ -83,5 +76,5 @@ def test_bad_ulog_is_one_line_naming_the_file(tmp_path):
     bad.write_bytes(b"not a log at all" * 10)
     with pytest.raises(ValueError, match=r"broken\.ulg: not a readable PX4 ULog"):
         formats.read(bad)
-    with pytest.raises(ValueError, match=r"instance= applies to ulog logs, not csv"):
+    with pytest.raises(ValueError, match=r"instance= applies to ulog and ardupilot logs, not csv"):
         formats.read(tmp_path / "x.csv", instance=0)

@@ -1,17 +1,11 @@
 """`orient calibrate` on a log whose magnetometer is NaN in half its samples (imu_tools' Phidgets
 bag, CCNYRoboticsLab/imu_tools, BSD): the NaN are counted and left out, not a refusal of the file."""
 
-from pathlib import Path
-
 import pytest
 
 from service.cli import main
+from tests.real_data import REAL
 
-REAL = next(
-    (p / "shared" / "data" / "real" for p in Path(__file__).resolve().parents
-     if (p / "shared" / "data" / "real").is_dir()),
-    Path("shared/data/real"),
-)  # fmt: skip
 BAG = REAL / "phidgets_imu_upside_down.bag"
 
 
