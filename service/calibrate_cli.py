@@ -58,6 +58,19 @@ def add_parsers(subparsers) -> None:
     p.add_argument(
         "--min-still", type=float, default=1.0, help="shortest usable pose, s (default 1)"
     )
+    p.add_argument(
+        "--gyro",
+        metavar="FILE",
+        help="an imu_tk-style session: LOG is the accelerometer's file and FILE the gyro's, each "
+        "a text table 't x y z' (implies --counts unless the values are already SI)",
+    )
+    p.add_argument(
+        "--counts",
+        action="store_true",
+        help="the log holds raw counts: fit the full scale (counts per m/s² and per rad/s) first, "
+        "then the fine errors; the file then corrects counts",
+    )
+    p.add_argument("--layout", metavar="LAYOUT", help="a CSV's columns and units (as replay's)")
     p.set_defaults(run=run_calibrate)
 
     n = subparsers.add_parser(
@@ -110,12 +123,30 @@ def _progress(console: Console) -> Progress:
     )
 
 
-def _read(path: str):
+def _read(path: str, layout: str | None = None):
     from replay import formats
 
     if not os.path.exists(path):
         raise ValueError(f"{path}: no such file")
-    return formats.read(path)
+    return formats.read(path, layout=layout)
+
+
+def _read_pair(acc_path: str, gyro_path: str):
+    """An imu_tk session: two text tables `t x y z` (accelerometer, gyro), on one clock. The gyro
+    is interpolated onto the accelerometer's stamps where they differ."""
+    from replay.formats.declared import read_numbers
+    from replay.recording import Recording
+
+    for path in (acc_path, gyro_path):
+        if not os.path.exists(path):
+            raise ValueError(f"{path}: no such file")
+    acc, gyr = read_numbers(acc_path, 4), read_numbers(gyro_path, 4)
+    t = acc[:, 0]
+    if gyr.shape != acc.shape or not np.array_equal(gyr[:, 0], t):
+        if gyr[0, 0] > t[-1] or gyr[-1, 0] < t[0]:
+            raise ValueError(f"{gyro_path}: its stamps do not overlap {acc_path}'s")
+        gyr = np.column_stack([t, *(np.interp(t, gyr[:, 0], gyr[:, k]) for k in (1, 2, 3))])
+    return Recording(t=t - t[0], gyr=gyr[:, 1:], acc=acc[:, 1:], meta={"source": acc_path})
 
 
 def _sensor_id(args, rec) -> str:
@@ -151,7 +182,9 @@ def run_calibrate(args) -> int:
     console = _console()
     with _progress(console) as bar:
         task = bar.add_task(f"reading {args.log}", total=1.0)
-        rec = _read(args.log)
+        rec = _read_pair(args.log, args.gyro) if args.gyro else _read(args.log, args.layout)
+        counts = args.counts or (args.gyro is not None and _looks_like_counts(rec))
+        full = None
         if rec.mag is not None and not args.no_mag:
             lost = int((~np.isfinite(rec.mag).all(axis=1)).sum())
             if lost:  # only those magnetometer samples are left out, not the IMU's
@@ -166,6 +199,15 @@ def run_calibrate(args) -> int:
             bar.update(task, description=step, completed=fraction)
 
         try:
+            if counts:
+                from dataclasses import replace
+
+                from estimator.calibration.still import fit_full_scale
+
+                bar.update(task, description="fitting the full scale of the counts")
+                full = fit_full_scale(rec.t, rec.gyr, rec.acc, args.gravity)
+                rec = replace(rec, gyr=full.gyr(rec.gyr), acc=full.acc(rec.acc), mag=None)
+                console.print(_full_scale_text(full))
             result = fit.calibrate(
                 rec.t,
                 rec.gyr,
@@ -185,7 +227,12 @@ def run_calibrate(args) -> int:
             _print_failure(Console(stderr=True, highlight=False), args.log, exc)
             raise ValueError(str(exc)) from None
         bar.update(task, description=f"writing {args.output}", completed=1.0)
-        save_calibration(args.output, result.calibration)
+        calibration = result.calibration
+        if full is not None:  # one file that corrects the counts themselves
+            from estimator.calibration.still import compose_full_scale
+
+            calibration = compose_full_scale(calibration, full)
+        save_calibration(args.output, calibration)
         if args.plot:
             bar.update(task, description="plotting", completed=0.0)
             written = plot_calibration(result, rec, args.plot)
@@ -196,6 +243,20 @@ def run_calibrate(args) -> int:
         console.print(f"plot: {path}")
     console.print(f"wrote {args.output} (sensor {result.calibration.sensor_id!r})")
     return 0
+
+
+def _looks_like_counts(rec) -> bool:
+    """Raw counts, not SI: the accelerometer's median norm is far beyond any specific force."""
+    return float(np.median(np.linalg.norm(rec.acc, axis=1))) > 1000.0
+
+
+def _full_scale_text(full) -> str:
+    acc = ", ".join(f"{k:.2f}" for k in full.acc_per_m_s2)
+    off = ", ".join(f"{k:.1f}" for k in full.acc_offset)
+    return (
+        f"full scale: accelerometer {acc} counts per m/s² (offset {off}); "
+        f"gyro {full.gyr_per_rad_s:.1f} counts per rad/s"
+    )
 
 
 def _print_failure(console: Console, log: str, exc) -> None:

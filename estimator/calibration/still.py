@@ -274,6 +274,7 @@ def detect_still(
         else:
             why = f"still for only {longest / rate:.1f} s (need >= {min_still_s:g} s)"
         rejected.append(RejectedInterval(float(t[c0]), float(t[c1 - 1]), why))
+    intervals = _one_per_still_period(t, gyr, acc, mag, intervals, max(2 * window_s, 1.0))
 
     warnings = []
     initial = 0.0
@@ -301,6 +302,54 @@ def detect_still(
         },
         warnings=warnings,
         initial_still_s=initial,
+    )
+
+
+# Two still runs whose gravity agrees within this (rad) across a short break are one pose.
+_SAME_POSE_RAD = math.radians(1.0)
+
+
+def _one_per_still_period(t, gyr, acc, mag, intervals, max_gap_s: float) -> list:
+    """Still runs of one still period joined: a tap or a twitch shorter than `max_gap_s` splits
+    the run, but the sensor did not move to a new pose (gravity within `_SAME_POSE_RAD`, and the
+    gyro turned less than that across the break). Two poses counted for one would weigh that
+    pose twice and make a "turn" of nothing for the gyro fit. The break's samples stay out."""
+    out: list[StillInterval] = []
+    dt = np.diff(t, prepend=t[0])
+    for iv in sorted(intervals, key=lambda v: v.start):
+        if out:
+            last = out[-1]
+            turn = np.linalg.norm(
+                ((gyr[last.stop : iv.start] - last.gyr_mean) * dt[last.stop : iv.start, None]).sum(
+                    0
+                )
+            )
+            if (
+                iv.t_start_s - last.t_stop_s <= max_gap_s
+                and _angle(last.acc_mean, iv.acc_mean) < _SAME_POSE_RAD
+                and turn < _SAME_POSE_RAD
+            ):
+                out[-1] = _joined(t, gyr, acc, mag, last, iv)
+                continue
+        out.append(iv)
+    return out
+
+
+def _joined(t, gyr, acc, mag, a: StillInterval, b: StillInterval) -> StillInterval:
+    """One interval from two runs of one pose: the statistics of both runs' samples, without
+    the break between them; start and stop span both."""
+    idx = np.r_[a.start : a.stop, b.start : b.stop]
+    n = idx.size
+    return StillInterval(
+        start=a.start,
+        stop=b.stop,
+        t_start_s=a.t_start_s,
+        t_stop_s=b.t_stop_s,
+        acc_mean=acc[idx].mean(axis=0),
+        acc_cov_mean=np.cov(acc[idx], rowvar=False) / n,
+        gyr_mean=gyr[idx].mean(axis=0),
+        gyr_cov_mean=np.cov(gyr[idx], rowvar=False) / n,
+        mag_mean=None if mag is None else _finite_mean(mag[idx]),
     )
 
 
@@ -470,3 +519,152 @@ def require_coverage(det: StillDetection, min_poses: int = 12) -> PoseCoverage:
         advice += "; include: " + ", ".join(cov.missing[: max(need, 6)])
     details = [*det.summary_lines(), *det.warnings, *problems, advice]
     raise CalibrationError("; ".join(problems) + "; " + advice, details=details, detection=det)
+
+
+# --------------------------------------------------------------------------------------------
+# Raw counts: the full scale, before the fine fit
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FullScale:
+    """Counts to SI, per axis: `si = (counts - offset) / per_unit` (acc per m/s², gyro per rad/s).
+
+    A first, coarse step (as imu_tk starts from): the fine fit then finds the residual scale,
+    misalignment and bias in SI, and `compose` folds both into one counts calibration."""
+
+    acc_offset: np.ndarray
+    acc_per_m_s2: np.ndarray
+    gyr_offset: np.ndarray
+    gyr_per_rad_s: float
+
+    def acc(self, counts: np.ndarray) -> np.ndarray:
+        return (counts - self.acc_offset) / self.acc_per_m_s2
+
+    def gyr(self, counts: np.ndarray) -> np.ndarray:
+        return (counts - self.gyr_offset) / self.gyr_per_rad_s
+
+
+def _quiet_runs(t, acc, gyr, window_s=0.5, threshold=4.0, min_s=1.0):
+    """[start, stop) runs where the accelerometer and gyro variances are near their floors:
+    unit-free (ratios to the sensor's own noise), so they work on counts."""
+    rate = _rate_hz(t)
+    w = max(5, round(window_s * rate))
+    avar, gvar = _moving_var(acc, w), _moving_var(gyr, w)
+    wf = max(w, round(2.0 * rate))
+    quiet = (avar <= threshold * max(_floor(avar, wf), 1e-12)) & (
+        gvar <= threshold * max(_floor(gvar, wf), 1e-12)
+    )
+    return [(a, b) for a, b in _runs(quiet) if t[b - 1] - t[a] >= min_s]
+
+
+def fit_full_scale(t, gyr, acc, gravity_m_s2: float = 9.81) -> FullScale:
+    """The counts-to-SI full scale of an uncalibrated session (t (N,) s, gyr and acc (N, 3) counts).
+
+    Accelerometer: an axis-aligned ellipsoid through the still poses' means (|a| = g at rest).
+    Gyro: its offset is the initial still period's mean; its scale makes the gyro's rotation
+    between consecutive poses carry gravity from one pose's view of it to the next's.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    gyr = np.asarray(gyr, dtype=np.float64)
+    acc = np.asarray(acc, dtype=np.float64)
+    runs = _quiet_runs(t, acc, gyr)
+    if len(runs) < 6:
+        raise CalibrationError(
+            f"found {len(runs)} still poses in the raw counts (need >= 6 to fit the full scale)"
+        )
+    means = np.array([acc[a:b].mean(axis=0) for a, b in runs])
+    # Axis-aligned ellipsoid, centre c, semi-axes k: sum(((x - c) / k)²) = 1, linear in
+    # p0 x² + p1 y² + p2 z² + p3 x + p4 y + p5 z = 1 once the means are moved near the origin
+    # and scaled to about 1 (offsets of 2**15 counts would make the design ill-conditioned).
+    mid = 0.5 * (means.max(axis=0) + means.min(axis=0))
+    size = float(np.max(np.abs(means - mid)))
+    x = (means - mid) / size
+    p, *_ = np.linalg.lstsq(np.column_stack([x**2, x]), np.ones(len(x)), rcond=None)
+    if np.any(p[:3] <= 0):
+        raise CalibrationError("the still poses' accelerometer means do not lie on an ellipsoid")
+    c = -p[3:] / (2 * p[:3])
+    r2 = 1 + np.sum(p[:3] * c**2)
+    centre = mid + c * size
+    per_unit = np.sqrt(r2 / p[:3]) * size / gravity_m_s2  # counts per m/s², per axis
+    a0, b0 = runs[0]
+    offset = gyr[a0:b0].mean(axis=0)
+    up = (means - centre) / per_unit
+    per_rad_s = _gyro_scale(t, gyr - offset, runs, up)
+    return FullScale(centre, per_unit, offset, per_rad_s)
+
+
+def _gyro_scale(t, gyr0, runs, up) -> float:
+    """Counts per rad/s: the scale whose integrated turns best carry gravity between poses."""
+    from estimator import rotation
+
+    pairs = [(runs[k][1], runs[k + 1][0], up[k], up[k + 1]) for k in range(len(runs) - 1)]
+    pairs = [p for p in pairs if _angle(p[2], p[3]) > math.radians(20.0)]
+    if len(pairs) < 3:
+        raise CalibrationError("too few turns between the still poses to fit the gyro's scale")
+    dt = np.diff(t, prepend=t[0])
+    # The turns side by side, padded with no rotation: one step per sample of the longest turn.
+    longest = max(j - i + 1 for i, j, _, _ in pairs)
+    steps = np.zeros((len(pairs), longest, 3))
+    for n, (i, j, _, _) in enumerate(pairs):
+        steps[n, : j - i + 1] = gyr0[i : j + 1] * dt[i : j + 1, None]
+    u0 = np.array([p[2] for p in pairs])[:, None, :]
+    u1 = np.array([p[3] / np.linalg.norm(p[3]) for p in pairs])[:, None, :]
+
+    def miss(per: np.ndarray) -> np.ndarray:
+        """Mean angle (rad) between each pose's gravity and the one before carried by the gyro."""
+        q = rotation.identity((len(pairs), per.size))
+        for k in range(longest):  # the body's rotation, sample by sample
+            q = rotation.multiply(q, rotation.exp(steps[:, k, None, :] / per[None, :, None]))
+        seen = rotation.rotate(rotation.conjugate(q), np.broadcast_to(u0, (*q.shape[:2], 3)))
+        cos = np.sum(seen * u1, axis=-1) / np.linalg.norm(seen, axis=-1)
+        return np.arccos(np.clip(cos, -1.0, 1.0)).mean(axis=0)
+
+    grid = np.geomspace(1.0, 1e6, 61)  # counts per rad/s: any 16-bit gyro's range and more
+    best = grid[int(np.argmin(miss(grid)))]
+    fine = best * np.geomspace(0.8, 1.25, 81)
+    errors = miss(fine)
+    k = int(np.argmin(errors))
+    if errors[k] > math.radians(10.0):
+        raise CalibrationError(
+            f"no gyro scale carries gravity between the poses (best miss "
+            f"{math.degrees(errors[k]):.1f}°): are the gyro and accelerometer the same sensor's?"
+        )
+    return float(fine[k])
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.arccos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)), -1, 1)))
+
+
+def compose_full_scale(cal, full: FullScale):
+    """One calibration of the raw counts: `full` (counts to SI) followed by `cal` (fitted in SI).
+
+    The model stays the module's (`estimator.calibration.models`): with K the counts per unit,
+    counts = K diag(1 + s) M x + K b + offset, so the scale becomes K (1 + s) - 1 and the bias
+    K b + offset, both in counts (the field names keep their SI units; `fit["units"]` says
+    "counts"). `apply_calibration` on counts then gives rad/s and m/s²."""
+    from dataclasses import replace
+
+    k_acc, k_gyr = np.asarray(full.acc_per_m_s2), float(full.gyr_per_rad_s)
+    sigma = dict(cal.sigma)
+    for name, k in (("acc_scale", k_acc), ("acc_bias_m_s2", k_acc), ("gyro_scale", k_gyr),
+                    ("gyro_bias_rad_s", k_gyr)):  # fmt: skip
+        if name in sigma:
+            sigma[name] = np.asarray(sigma[name]) * k
+    gsens = cal.gyro_g_sensitivity_rad_s_per_m_s2
+    return replace(
+        cal,
+        acc_scale=k_acc * (1.0 + cal.acc_scale) - 1.0,
+        acc_bias_m_s2=k_acc * cal.acc_bias_m_s2 + full.acc_offset,
+        gyro_scale=k_gyr * (1.0 + cal.gyro_scale) - 1.0,
+        gyro_bias_rad_s=k_gyr * cal.gyro_bias_rad_s + full.gyr_offset,
+        gyro_g_sensitivity_rad_s_per_m_s2=None if gsens is None else k_gyr * gsens,
+        sigma=sigma,
+        fit=dict(
+            cal.fit,
+            units="counts",
+            full_scale_acc_counts_per_m_s2=k_acc.tolist(),
+            full_scale_gyro_counts_per_rad_s=k_gyr,
+        ),
+    )

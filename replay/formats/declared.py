@@ -305,6 +305,23 @@ def read_declared(path: str | os.PathLike[str], layout=None) -> Recording:
     )
 
 
+def read_numbers(path: str | os.PathLike[str], columns: int) -> np.ndarray:
+    """The first `columns` columns of a header-less table of numbers (spaces, tabs, `,` or `;`),
+    (N, columns) float64; a bad cell or a short row is one line naming the file and the line."""
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8-sig") as f:
+            first = f.readline()
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text table (it is not UTF-8)") from None
+    delimiter = next((d for d in (",", ";", "\t") if d in first), None)
+    names = [f"column {k + 1}" for k in range(columns)]
+    values = _numbers(path, delimiter, 0, list(range(columns)), names)
+    if values.shape[0] == 0:
+        raise ValueError(f"{path}: no rows")
+    return values
+
+
 def _columns(path: Path, layout: Layout) -> tuple[str | None, list[str] | None, int]:
     """(delimiter or None for whitespace, header names or None, the 0-based first data line)."""
     try:
