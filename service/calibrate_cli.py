@@ -140,7 +140,8 @@ def _read_pair(acc_path: str, gyro_path: str):
     for path in (acc_path, gyro_path):
         if not os.path.exists(path):
             raise ValueError(f"{path}: no such file")
-    acc, gyr = read_numbers(acc_path, 4), read_numbers(gyro_path, 4)
+    acc = read_numbers(acc_path, ("t", "acc x", "acc y", "acc z"))
+    gyr = read_numbers(gyro_path, ("t", "gyro x", "gyro y", "gyro z"))
     t = acc[:, 0]
     if gyr.shape != acc.shape or not np.array_equal(gyr[:, 0], t):
         if gyr[0, 0] > t[-1] or gyr[-1, 0] < t[0]:

@@ -305,9 +305,10 @@ def read_declared(path: str | os.PathLike[str], layout=None) -> Recording:
     )
 
 
-def read_numbers(path: str | os.PathLike[str], columns: int) -> np.ndarray:
-    """The first `columns` columns of a header-less table of numbers (spaces, tabs, `,` or `;`),
-    (N, columns) float64; a bad cell or a short row is one line naming the file and the line."""
+def read_numbers(path: str | os.PathLike[str], names: tuple[str, ...]) -> np.ndarray:
+    """The first len(names) columns of a header-less table of numbers (spaces, tabs, `,` or `;`),
+    (N, len(names)) float64; a bad cell or a short row is one line naming the file, the line and
+    the column (by its name in `names`)."""
     path = Path(path)
     try:
         with open(path, encoding="utf-8-sig") as f:
@@ -315,8 +316,7 @@ def read_numbers(path: str | os.PathLike[str], columns: int) -> np.ndarray:
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not a text table (it is not UTF-8)") from None
     delimiter = next((d for d in (",", ";", "\t") if d in first), None)
-    names = [f"column {k + 1}" for k in range(columns)]
-    values = _numbers(path, delimiter, 0, list(range(columns)), names)
+    values = _numbers(path, delimiter, 0, list(range(len(names))), list(names))
     if values.shape[0] == 0:
         raise ValueError(f"{path}: no rows")
     return values
