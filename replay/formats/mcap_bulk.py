@@ -5,7 +5,14 @@ four messages per sample, so an hour took minutes. Here the framing records (hea
 channels, chunks, indexes, statistics, footer) are still the library's own `mcap.records`
 classes; only the Message records inside a chunk are laid out by NumPy on the way in, and found by
 one compiled pass over the decompressed chunk on the way out. mcap's own reader is the oracle in
-the tests. Message index records are not written (they are optional; readers use chunk indexes).
+the tests.
+
+The file is laid out as the MCAP spec's recommended writer does it: every chunk is followed by one
+Message Index record per channel in it (log time and offset of each message); the summary holds the
+schemas, channels, Statistics (message count per channel, first and last log time) and a Chunk
+Index per chunk pointing at those Message Index records, then Summary Offsets; the Data End and
+the Footer carry CRCs. Readers that look messages up by index (rosbags, Foxglove's `@mcap/core`)
+need the Message Index records; a file cut off before its summary is made whole by `recover`.
 """
 
 from __future__ import annotations
@@ -97,7 +104,8 @@ class BulkWriter:
         self._workers = workers  # threads compressing chunks (0: in the caller's thread)
         self._inflight: collections.deque = collections.deque()
         self._file = open(path, "wb")  # closed in finish()
-        self._file.write(MAGIC + _records(Header(profile=profile, library=library)))
+        self._data_crc = 0  # CRC-32 of the data section so far (the Data End record's)
+        self._write(MAGIC + _records(Header(profile=profile, library=library)))
         self._chunk_bytes = chunk_bytes
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
@@ -105,27 +113,34 @@ class BulkWriter:
         self._pending: list[bytes] = []
         self._pending_bytes = 0
         self._pending_times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
+        # (channel, log times, offset of the first record in the chunk, record size) per batch
+        # of records pending: the chunk's Message Index records are made from these.
+        self._pending_index: list[tuple[int, np.ndarray, int, int]] = []
         self._sequence: dict[int, int] = {}
         self._counts: dict[int, int] = {}
         self._times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
 
-    def add_schema(self, name: str, encoding: str, data: bytes) -> int:
+    def add_schema(self, name: str, encoding: str, data: bytes, ident: int | None = None) -> int:
         self._drain()  # records in the order the sequential writer puts them
-        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        ident = len(self._schemas) + 1 if ident is None else ident
+        schema = Schema(id=ident, name=name, encoding=encoding, data=data)
         self._schemas.append(schema)
-        self._file.write(_records(schema))
+        self._write(_records(schema))
         return schema.id
 
-    def add_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+    def add_channel(
+        self, topic: str, message_encoding: str, schema_id: int, ident: int | None = None,
+        metadata: dict | None = None,
+    ) -> int:  # fmt: skip
         self._drain()
         channel = Channel(
-            id=len(self._channels) + 1, topic=topic, message_encoding=message_encoding,
-            schema_id=schema_id, metadata={},
+            id=len(self._channels) + 1 if ident is None else ident, topic=topic,
+            message_encoding=message_encoding, schema_id=schema_id, metadata=metadata or {},
         )  # fmt: skip
         self._channels.append(channel)
         self._sequence[channel.id] = 0
         self._counts[channel.id] = 0
-        self._file.write(_records(channel))
+        self._write(_records(channel))
         return channel.id
 
     def add_messages(self, channel_id: int, log_time: np.ndarray, payloads: np.ndarray) -> None:
@@ -164,6 +179,9 @@ class BulkWriter:
             stop = min(start + room, n)
             buf = self._message_records(channel_id, log_time[start:stop], size)
             fill(buf, _MESSAGE_HEAD, record, start, stop)
+            self._pending_index.append(
+                (channel_id, log_time[start:stop], self._pending_bytes, record)
+            )
             self._pending.append(buf)
             self._pending_bytes += buf.size
             self._pending_times[0] = min(self._pending_times[0], int(log_time[start:stop].min()))
@@ -199,43 +217,105 @@ class BulkWriter:
             return
         data = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
         start, end = self._pending_times
+        index = self._message_indexes()
         self._pending, self._pending_bytes = [], 0
         self._pending_times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
         if not self._workers:
-            self._emit(*_pack(self._compression, self._level, data), data.size, start, end)
+            packed = _pack(self._compression, self._level, data)
+            self._emit(*packed, data.size, start, end, index)
             return
         job = pool("mcap-chunks", self._workers).submit(_pack, self._compression, self._level, data)
-        self._inflight.append((job, data.size, start, end))
+        self._inflight.append((job, data.size, start, end, index))
         while self._inflight and (
             self._inflight[0][0].done() or len(self._inflight) > 2 * self._workers
         ):
             self._write_next()
 
+    def _message_indexes(self) -> list[tuple[int, np.ndarray]]:
+        """The pending chunk's Message Index entries, per channel in order of first appearance:
+        (channel, (N, 2) uint64 of log time and the record's offset in the uncompressed chunk)."""
+        parts: dict[int, list[np.ndarray]] = {}
+        for channel_id, log_time, first, record in self._pending_index:
+            entries = np.empty((log_time.shape[0], 2), dtype="<u8")
+            entries[:, 0] = log_time
+            entries[:, 1] = first + record * np.arange(log_time.shape[0], dtype=np.uint64)
+            parts.setdefault(channel_id, []).append(entries)
+        self._pending_index = []
+        return [(c, p[0] if len(p) == 1 else np.concatenate(p)) for c, p in parts.items()]
+
     def _write_next(self) -> None:
-        job, size, start, end = self._inflight.popleft()
-        self._emit(*job.result(), size, start, end)
+        job, size, start, end, index = self._inflight.popleft()
+        self._emit(*job.result(), size, start, end, index)
 
     def _drain(self) -> None:
         """Write every chunk still being compressed, in order."""
         while self._inflight:
             self._write_next()
 
-    def _emit(self, compressed: bytes, crc: int, size: int, start: int, end: int) -> None:
+    def copy_chunk(self, chunk: Chunk, table: np.ndarray) -> None:
+        """Write `chunk` as it is (its compressed bytes untouched) with Message Index records made
+        from `table`, its records as `chunk_records` finds them: how `recover` re-indexes."""
+        self.flush_chunk()
+        self._drain()
+        messages = table[table[:, 0] == int(Opcode.MESSAGE)]
+        index = []
+        for channel_id in dict.fromkeys(messages[:, 3].tolist()):
+            rows = messages[messages[:, 3] == channel_id]
+            entries = np.empty((rows.shape[0], 2), dtype="<u8")
+            entries[:, 0] = rows[:, 4]
+            entries[:, 1] = rows[:, 1] - 9  # the record starts at its opcode, 9 bytes before
+            index.append((channel_id, entries))
+            self._counts[channel_id] = self._counts.get(channel_id, 0) + rows.shape[0]
+        start, end = chunk.message_start_time, chunk.message_end_time
+        if messages.shape[0]:  # the times of what the chunk holds (its head may say 0, 0)
+            start, end = int(messages[:, 4].min()), int(messages[:, 4].max())
+        self._emit(
+            chunk.data, chunk.uncompressed_crc, chunk.uncompressed_size, start, end, index,
+            chunk.compression,
+        )  # fmt: skip
+
+    def _emit(
+        self, compressed: bytes, crc: int, size: int, start: int, end: int, index: list,
+        compression: str | None = None,
+    ) -> None:  # fmt: skip
+        """Write a chunk, its Message Index records after it, and keep its Chunk Index."""
+        compression = self._compression if compression is None else compression
         chunk = Chunk(
-            compression=self._compression, data=compressed, message_start_time=start,
+            compression=compression, data=compressed, message_start_time=start,
             message_end_time=end, uncompressed_crc=crc, uncompressed_size=size,
         )  # fmt: skip
         offset = self._file.tell()
         length = self._write_chunk(chunk)
+        index_offsets = {}
+        index_start = offset + length
+        for channel_id, entries in index:
+            index_offsets[channel_id] = self._file.tell()
+            self._write_message_index(channel_id, entries)
         self._chunk_indexes.append(
             ChunkIndex(
                 message_start_time=start, message_end_time=end, chunk_start_offset=offset,
-                chunk_length=length, message_index_offsets={}, message_index_length=0,
-                compression=self._compression, compressed_size=len(compressed),
+                chunk_length=length, message_index_offsets=index_offsets,
+                message_index_length=self._file.tell() - index_start,
+                compression=compression, compressed_size=len(compressed),
                 uncompressed_size=size,
             )
         )  # fmt: skip
         self._times = [min(self._times[0], start), max(self._times[1], end)]
+
+    def _write_message_index(self, channel_id: int, entries: np.ndarray) -> None:
+        """One Message Index record: channel, then (log time, offset) pairs as uint64."""
+        body = np.ascontiguousarray(entries, dtype="<u8").view(np.uint8).reshape(-1)
+        self._write(
+            struct.pack(
+                "<BQHI", int(Opcode.MESSAGE_INDEX), 2 + 4 + body.size, channel_id, body.size
+            )
+        )
+        self._write(body)
+
+    def _write(self, data) -> None:
+        """Write into the data section, keeping its CRC for the Data End record."""
+        self._data_crc = crc32(data, self._data_crc)
+        self._file.write(data)
 
     def _write_chunk(self, chunk: Chunk) -> int:
         """The Chunk record, as `Chunk.write` lays it out, without copying the data; its length."""
@@ -246,8 +326,8 @@ class BulkWriter:
             chunk.message_end_time, chunk.uncompressed_size, chunk.uncompressed_crc, len(name),
             name, len(chunk.data),
         )  # fmt: skip
-        self._file.write(head)
-        self._file.write(chunk.data)
+        self._write(head)
+        self._write(chunk.data)
         return len(head) + len(chunk.data)
 
     def sync(self) -> None:
@@ -259,7 +339,7 @@ class BulkWriter:
 
     def abandon(self) -> None:
         """Close the file as it is, after a write error: chunks already written stay readable."""
-        self._pending, self._pending_bytes = [], 0
+        self._pending, self._pending_bytes, self._pending_index = [], 0, []
         self._inflight.clear()
         if not self._file.closed:
             try:
@@ -273,7 +353,7 @@ class BulkWriter:
             return
         self.flush_chunk()
         self._drain()
-        self._file.write(_records(DataEnd(data_section_crc=0)))
+        self._file.write(_records(DataEnd(data_section_crc=self._data_crc)))
         summary_start = self._file.tell()
         count = sum(self._counts.values())
         stats = Statistics(
@@ -317,7 +397,101 @@ class BulkWriter:
             )
         )
         self._file.write(MAGIC)
+        self._file.flush()
+        os.fsync(self._file.fileno())
         self._file.close()
+
+
+def complete(path: str | os.PathLike[str]) -> bool:
+    """Whether the file ends as a finished MCAP does (its footer and closing magic)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(0, os.SEEK_END)
+            if f.tell() < 2 * len(MAGIC) + 29:  # magics, footer record
+                return False
+            f.seek(-len(MAGIC) - 29, os.SEEK_END)
+            tail = f.read()
+    except OSError:
+        return False
+    return tail[0] == int(Opcode.FOOTER) and tail[-len(MAGIC) :] == MAGIC
+
+
+def recover(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = None) -> dict:
+    """Rewrite an MCAP file cut off mid-write (SIGKILL, power cut) as a complete one: every chunk
+    up to the first that is cut or fails its CRC, copied as it is, each with its Message Index
+    records, then the summary (statistics, chunk indexes) and the footer. Into `out`, else in
+    place (written beside it, then renamed over it, so a crash here loses nothing). Also gives an
+    older, complete file of ours the Message Index records it lacks. Returns what it kept:
+    {"chunks", "messages", "cut": whether anything was left out, "bytes_dropped"}."""
+    import struct as _struct
+
+    from mcap.exceptions import McapError
+    from mcap.records import DataEnd as _DataEnd
+    from mcap.records import Header as _Header
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    path = os.fspath(path)
+    target = os.fspath(out) if out is not None else path
+    tmp = target + ".recovering"
+    size = os.path.getsize(path)
+    cut = True
+    kept = len(MAGIC)
+    with open(path, "rb") as f:
+        records = StreamReader(f, emit_chunks=True).records
+        try:
+            header = next(records)
+        except (McapError, EOFError, ValueError, OSError, _struct.error, StopIteration) as exc:
+            raise ValueError(f"{path}: not an MCAP file that can be recovered ({exc})") from None
+        if not isinstance(header, _Header):
+            raise ValueError(f"{path}: not an MCAP file that can be recovered (no header)")
+        writer = BulkWriter(tmp, header.profile, header.library)
+        schemas: set[int] = set()
+        channels: set[int] = set()
+        try:
+            while True:
+                kept = f.tell()
+                try:
+                    record = next(records)
+                except StopIteration:
+                    break
+                except (McapError, EOFError, ValueError, OSError, _struct.error):
+                    break  # the cut: what came before is kept
+                if isinstance(record, _DataEnd):
+                    cut = False
+                    break
+                if isinstance(record, Schema) and record.id not in schemas:
+                    schemas.add(record.id)
+                    writer.add_schema(record.name, record.encoding, record.data, record.id)
+                elif isinstance(record, Channel) and record.id not in channels:
+                    channels.add(record.id)
+                    writer.add_channel(
+                        record.topic, record.message_encoding, record.schema_id, record.id,
+                        record.metadata,
+                    )  # fmt: skip
+                elif isinstance(record, Chunk):
+                    buf, table = chunk_records(record)
+                    if record.uncompressed_crc and crc32(buf) != record.uncompressed_crc:
+                        break  # torn by the cut: neither it nor anything after can be trusted
+                    writer.copy_chunk(record, table)
+                elif isinstance(record, Message) and record.channel_id in channels:
+                    # not in a chunk (not ours): put into one of ours
+                    payload = np.frombuffer(record.data, dtype=np.uint8).reshape(1, -1)
+                    writer.add_messages(record.channel_id, np.array([record.log_time]), payload)
+                # Message Index, Chunk Index, Statistics...: made anew by the writer.
+            writer.finish()
+        except BaseException:
+            writer.abandon()
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+    os.replace(tmp, target)
+    return {
+        "chunks": len(writer._chunk_indexes),
+        "messages": sum(writer._counts.values()),
+        "cut": cut,
+        "bytes_dropped": size - kept if cut else 0,
+    }
 
 
 # --------------------------------------------------------------------------------------------
