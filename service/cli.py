@@ -7,6 +7,7 @@
                                       the robot daemon: estimate, publish (ZeroMQ), record (MCAP)
     orient listen                     print the daemon's live orientation
     orient status                     the daemon's rate, dropped samples, bias, errors, uptime
+    orient recover FILE.mcap...       make recordings cut off mid-write whole (summary, indexes)
     orient calibrate LOG -o calib.toml    fit the sensor's errors (JAX, optimistix, emcee)
     orient noise LOG                  Allan deviation: noise density, bias random walk
     orient delay LOG                  the gyro's delay behind a reference, and its compensation
@@ -410,6 +411,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_daemon(sub)
     _add_listen(sub)
     _add_status(sub)
+    from service.record import add_recover_parser
+
+    add_recover_parser(sub)
     from service.calibrate_cli import add_parsers as _add_calibration
 
     _add_calibration(sub)  # calibrate, noise, delay

@@ -32,7 +32,7 @@ import numpy as np
 from service.config import RecordConfig
 from service.logs import kv
 
-__all__ = ["Recorder", "read_estimates", "replay_segment"]
+__all__ = ["Recorder", "add_recover_parser", "read_estimates", "recover", "replay_segment"]
 
 log = logging.getLogger("orient.record")
 
@@ -344,3 +344,53 @@ def replay_segment(path, chunk: int = 4096):
         mag = None if rec.mag is None else rec.mag[i:j]
         parts.append(f.update(t[i:j], rec.gyr[i:j], rec.acc[i:j], mag))
     return _concatenate(parts), t_ns
+
+
+# ---------------------------------------------------------------------------------------------
+# Recovering a file cut off mid-write
+# ---------------------------------------------------------------------------------------------
+
+
+def recover(paths, out_dir=None, echo=print) -> int:
+    """Make recordings cut off by SIGKILL or a power cut whole (`replay.formats.mcap_bulk.recover`):
+    each keeps every chunk up to its last flush and gets the summary indexed readers need
+    (rosbags, Foxglove). In place, or into `out_dir`. Returns the exit code: 0, or 1 when a file
+    had nothing that could be kept."""
+    from replay.formats import mcap_bulk
+
+    code = 0
+    if out_dir is not None:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    for path in map(Path, paths):
+        if not path.is_file():
+            raise ValueError(f"{path}: no such file")
+        if mcap_bulk.complete(path) and out_dir is None:
+            note = "complete already; re-indexed"
+        else:
+            note = None
+        target = Path(out_dir) / path.name if out_dir is not None else path
+        kept = mcap_bulk.recover(path, target)
+        if kept["messages"] == 0:
+            code = 1
+        if note is None:
+            note = (
+                f"cut off: {kept['bytes_dropped']} bytes after the last complete chunk left out"
+                if kept["cut"]
+                else "complete"
+            )
+        echo(f"{target}: {kept['messages']} messages in {kept['chunks']} chunks ({note})")
+    return code
+
+
+def add_recover_parser(sub) -> None:
+    """`orient recover FILE.mcap...`"""
+    p = sub.add_parser(
+        "recover",
+        help="make MCAP recordings cut off mid-write (SIGKILL, power cut) whole again",
+        description="Rewrite each file with every chunk up to its last flush, its message "
+        "indexes and a summary, so that indexed readers (rosbags, Foxglove) read all of it. "
+        "In place (the file is replaced only once the new one is complete), or into --out-dir.",
+    )
+    p.add_argument("files", nargs="+", help="MCAP files")
+    p.add_argument("--out-dir", help="write the recovered files here instead of in place")
+    p.set_defaults(run=lambda args: recover(args.files, args.out_dir))

@@ -1,0 +1,82 @@
+"""The daemon's recordings, rotated segments and a file cut by SIGKILL (after `orient recover`),
+opened by mcap's Python reader, rosbags and Foxglove's @mcap/core (see tests/replay/test_mcap_readers.py)."""
+
+import time
+from collections import Counter
+
+import pytest
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
+
+from replay.formats import mcap, mcap_bulk
+from service.cli import main
+from tests.replay.test_mcap_readers import check_three_readers, node_reader  # noqa: F401
+
+from .daemon_helpers import DaemonProcess
+
+RATE = 'rate_hz = 500.0\nchip = "mpu9250"\nscenario = "slow-rotation"'
+TOPICS = {mcap.RAW, mcap.MAG, mcap.ESTIMATE, mcap.TF}
+
+
+def readable_before_the_cut(path) -> Counter:
+    """Messages per topic that mcap's stream reader reads from a file before it ends early."""
+    out: Counter = Counter()
+    topics = {}
+    with open(path, "rb") as f:
+        records = StreamReader(f, validate_crcs=True).records
+        try:
+            for record in records:
+                if isinstance(record, Channel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, Message):
+                    out[topics[record.channel_id]] += 1
+        except Exception:  # the cut
+            pass
+    return out
+
+
+def test_rotated_segments_read_in_every_reader(node_reader, tmp_path):  # noqa: F811
+    rec_dir = tmp_path / "rec"
+    record = f'[record]\ndir = "{rec_dir}"\nrotate_s = 1.0\nflush_s = 0.25'
+    with DaemonProcess(tmp_path, sensor=RATE, record=record) as d:
+        d.wait_ready()
+        time.sleep(2.5)
+        assert d.stop()[0] == 0, d.log()
+    paths = sorted(rec_dir.glob("*.mcap"))
+    assert len(paths) >= 2
+    total = 0
+    for p in paths:
+        assert mcap_bulk.complete(p)
+        n = readable_before_the_cut(p)[mcap.RAW]  # the whole file: it is complete
+        seen = check_three_readers(node_reader, p, dict.fromkeys(TOPICS, n))
+        total += seen[mcap.RAW]["count"]
+    assert total > 1000
+
+
+def test_a_recording_cut_by_sigkill_is_recovered_for_every_reader(node_reader, tmp_path, capsys):  # noqa: F811
+    rec_dir = tmp_path / "rec"
+    with DaemonProcess(tmp_path, sensor=RATE, record=f'[record]\ndir = "{rec_dir}"') as d:
+        d.wait_ready()
+        time.sleep(2.0)
+        d.proc.kill()
+        d.proc.wait()
+    (path,) = sorted(rec_dir.glob("*.mcap"))
+    assert not mcap_bulk.complete(path)
+    before = readable_before_the_cut(path)
+    assert set(before) == TOPICS and before[mcap.RAW] > 300
+    assert main(["recover", str(path)]) == 0
+    said = capsys.readouterr().out
+    assert f"{sum(before.values())} messages" in said and "cut off" in said
+    assert mcap_bulk.complete(path)
+    check_three_readers(node_reader, path, dict(before))
+    # A second recovery of the now complete file changes nothing a reader sees.
+    assert main(["recover", str(path)]) == 0
+    check_three_readers(node_reader, path, dict(before))
+
+
+def test_recover_of_a_missing_file_is_one_line(tmp_path, capsys):
+    assert main(["recover", str(tmp_path / "none.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == f"orient recover: error: {tmp_path / 'none.mcap'}: no such file"
+    with pytest.raises(SystemExit):
+        main(["recover"])
