@@ -21,6 +21,7 @@ estimate cells is left out: no library formats them faster than ours, so it has 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
@@ -171,12 +172,53 @@ def floor_s(name: str, src: Path, out: Path, filter_s: float, repeat: int) -> fl
     return best
 
 
+class _WithoutIndexes:
+    """The MCAP writer as it was before its files were complete: no Message Index records after
+    the chunks and no data section CRC (everything else the same), to measure what those cost."""
+
+    def __enter__(self):
+        from replay.formats.mcap_bulk import BulkWriter
+
+        self._saved = BulkWriter._message_indexes, BulkWriter._write
+        BulkWriter._message_indexes = lambda w: w._pending_index.clear() or []
+        BulkWriter._write = lambda w, data: w._file.write(data)
+        return self
+
+    def __exit__(self, *exc):
+        from replay.formats.mcap_bulk import BulkWriter
+
+        BulkWriter._message_indexes, BulkWriter._write = self._saved
+
+
+def index_cost(src: Path, out: Path, repeat: int) -> tuple[float, float]:
+    """Writing an estimates MCAP (the chunks of `src` and their estimates, as `replay -o` does)
+    with the complete writer and without Message Indexes and data CRC, taken in turns: best s."""
+    chunks = list(formats.iter_read(src))
+    f = OrientationFilter()
+    estimates = [f.update(c.t, c.gyr, c.acc, c.mag) for c in chunks]
+    best = {True: float("inf"), False: float("inf")}
+    for _ in range(repeat):
+        for complete in (True, False):
+            with contextlib.nullcontext() if complete else _WithoutIndexes():
+                t0 = time.perf_counter()
+                with formats.open_writer(out) as writer:
+                    for chunk, est in zip(chunks, estimates, strict=True):
+                        writer.write(chunk, est)
+                best[complete] = min(best[complete], time.perf_counter() - t0)
+            os.remove(out)
+    return best[True], best[False]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0, help="log length (default 60)")
     parser.add_argument("--rate", type=float, default=1000.0, help="sample rate Hz (default 1000)")
     parser.add_argument("--formats", default="csv,mcap,rosbag", help="comma-separated formats")
     parser.add_argument("--repeat", type=int, default=1, help="best of this many (default 1)")
+    parser.add_argument(
+        "--index-cost", action="store_true",
+        help="also time writing the estimates MCAP with and without its Message Index records",
+    )  # fmt: skip
     args = parser.parse_args()
     console = Console(width=max(Console().width, 120))
     rec = make_log(args.minutes, args.rate)
@@ -231,6 +273,9 @@ def main() -> None:
             with console.status(f"the libraries' floor for {name}"):
                 floor = floor_s(name, src, out, filter_s, args.repeat)
             os.remove(out)
+            if name == "mcap" and args.index_cost:
+                with console.status("the MCAP writer with and without message indexes"):
+                    indexed_s, plain_s = index_cost(src, out, max(3, args.repeat))
             assert count == replay.samples == n
             ratio = replay_s / filter_s
             style = "green" if ratio <= 3 else "red"
@@ -240,6 +285,11 @@ def main() -> None:
                 f"{floor:.2f}", f"{floor / filter_s:.1f}x", f"{replay_s / floor:.1f}x",
             )  # fmt: skip
     console.print(table)
+    if args.index_cost and "mcap" in args.formats.split(","):
+        console.print(
+            f"writing the estimates MCAP: {indexed_s:.2f} s with Message Index records and the "
+            f"data CRC, {plain_s:.2f} s without (as before): {indexed_s / plain_s:.3f}x"
+        )
     console.print("target: total <= 3x the filter alone, for each format")
     console.print(
         f"floor: the libraries' own time for the steps no replay can skip (pyarrow's parse; zstd; "

@@ -296,9 +296,9 @@ def read_estimates(path) -> dict[str, np.ndarray]:
     """The `/imu/data` estimates of a recording (also a cut-off one): t_ns, quat, attitude_std."""
     from mcap.exceptions import McapError
     from mcap.records import Channel, Message
-    from mcap.stream_reader import StreamReader
 
     from replay.formats.mcap import ESTIMATE, decode_batch
+    from replay.formats.mcap_bulk import StreamReader  # skips the Message Index records
 
     payloads: list[bytes] = []
     channel = None

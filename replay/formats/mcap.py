@@ -238,7 +238,8 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
 
     from mcap.exceptions import McapError
     from mcap.records import Channel, Chunk, DataEnd, Message, Schema
-    from mcap.stream_reader import StreamReader
+
+    from replay.formats.mcap_bulk import StreamReader  # skips the Message Index records
 
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}

@@ -36,6 +36,7 @@ from mcap.records import (
     Statistics,
     SummaryOffset,
 )
+from mcap.stream_reader import StreamReader as _StreamReader
 from numba import njit
 
 from replay.formats.pools import pool
@@ -402,6 +403,18 @@ class BulkWriter:
         self._file.close()
 
 
+class StreamReader(_StreamReader):
+    """mcap's StreamReader that steps over Message Index records instead of parsing them: mcap
+    parses each entry in Python (~4 µs), which made reading a file of ours 4.5x slower once its
+    chunks had their indexes. A sequential read does not need them; their bytes still pass
+    through the reader (and its data section CRC)."""
+
+    def _read_record(self, opcode: int, length: int):
+        if opcode == Opcode.MESSAGE_INDEX:
+            return None  # the reader skips the record's `length` bytes as padding
+        return super()._read_record(opcode, length)
+
+
 def complete(path: str | os.PathLike[str]) -> bool:
     """Whether the file ends as a finished MCAP does (its footer and closing magic)."""
     try:
@@ -429,7 +442,6 @@ def recover(path: str | os.PathLike[str], out: str | os.PathLike[str] | None = N
     from mcap.records import DataEnd as _DataEnd
     from mcap.records import Header as _Header
     from mcap.records import Message
-    from mcap.stream_reader import StreamReader
 
     path = os.fspath(path)
     target = os.fspath(out) if out is not None else path

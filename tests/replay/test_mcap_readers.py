@@ -349,3 +349,16 @@ def test_recover_of_something_not_mcap_says_so(tmp_path):
     with pytest.raises(ValueError, match=r"x\.mcap: not an MCAP file that can be recovered"):
         mcap_bulk.recover(bad)
     assert bad.read_bytes() == b"not an mcap file at all"  # left as it was
+
+
+def test_our_sequential_reader_skips_only_the_message_indexes(flushed):
+    """`mcap_bulk.StreamReader` (used to read files sequentially) yields what mcap's own yields,
+    less the Message Index records, CRCs checked: caught here if a new mcap changes its insides."""
+    from mcap.records import MessageIndex
+
+    with open(flushed, "rb") as f:
+        theirs = list(StreamReader(f, emit_chunks=True, validate_crcs=True).records)
+    with open(flushed, "rb") as f:
+        ours = list(mcap_bulk.StreamReader(f, emit_chunks=True, validate_crcs=True).records)
+    assert sum(isinstance(r, MessageIndex) for r in theirs) > 20
+    assert ours == [r for r in theirs if not isinstance(r, MessageIndex)]
