@@ -190,23 +190,34 @@ class _WithoutIndexes:
         BulkWriter._message_indexes, BulkWriter._write = self._saved
 
 
-def index_cost(src: Path, out: Path, repeat: int) -> tuple[float, float]:
-    """Writing an estimates MCAP (the chunks of `src` and their estimates, as `replay -o` does)
-    with the complete writer and without Message Indexes and data CRC, taken in turns: best s."""
+def index_cost(src: Path, out: Path, repeat: int) -> dict[str, tuple[float, float]]:
+    """Writing the estimates MCAP of `src` (its chunks and their estimates, as `replay -o` does),
+    and `replay -o` end to end, each with the complete writer and without Message Indexes and
+    data CRC, taken in turns: {"write" | "replay": (best s complete, best s without)}."""
     chunks = list(formats.iter_read(src))
     f = OrientationFilter()
     estimates = [f.update(c.t, c.gyr, c.acc, c.mag) for c in chunks]
-    best = {True: float("inf"), False: float("inf")}
-    for _ in range(repeat):
-        for complete in (True, False):
-            with contextlib.nullcontext() if complete else _WithoutIndexes():
-                t0 = time.perf_counter()
-                with formats.open_writer(out) as writer:
-                    for chunk, est in zip(chunks, estimates, strict=True):
-                        writer.write(chunk, est)
-                best[complete] = min(best[complete], time.perf_counter() - t0)
-            os.remove(out)
-    return best[True], best[False]
+
+    def write():
+        with formats.open_writer(out) as writer:
+            for chunk, est in zip(chunks, estimates, strict=True):
+                writer.write(chunk, est)
+
+    def replay():
+        runner.replay_log(str(src), output=str(out), progress=False)
+
+    best = {}
+    for name, job in (("write", write), ("replay", replay)):
+        times = {True: float("inf"), False: float("inf")}
+        for _ in range(repeat):
+            for complete in (True, False):
+                with contextlib.nullcontext() if complete else _WithoutIndexes():
+                    t0 = time.perf_counter()
+                    job()
+                    times[complete] = min(times[complete], time.perf_counter() - t0)
+                os.remove(out)
+        best[name] = (times[True], times[False])
+    return best
 
 
 def main() -> None:
@@ -275,7 +286,7 @@ def main() -> None:
             os.remove(out)
             if name == "mcap" and args.index_cost:
                 with console.status("the MCAP writer with and without message indexes"):
-                    indexed_s, plain_s = index_cost(src, out, max(3, args.repeat))
+                    cost = index_cost(src, out, max(3, args.repeat))
             assert count == replay.samples == n
             ratio = replay_s / filter_s
             style = "green" if ratio <= 3 else "red"
@@ -286,10 +297,11 @@ def main() -> None:
             )  # fmt: skip
     console.print(table)
     if args.index_cost and "mcap" in args.formats.split(","):
-        console.print(
-            f"writing the estimates MCAP: {indexed_s:.2f} s with Message Index records and the "
-            f"data CRC, {plain_s:.2f} s without (as before): {indexed_s / plain_s:.3f}x"
-        )
+        for what, (indexed_s, plain_s) in cost.items():
+            console.print(
+                f"MCAP {what}: {indexed_s:.2f} s with Message Index records and the data CRC, "
+                f"{plain_s:.2f} s without (as before): {indexed_s / plain_s:.3f}x"
+            )
     console.print("target: total <= 3x the filter alone, for each format")
     console.print(
         f"floor: the libraries' own time for the steps no replay can skip (pyarrow's parse; zstd; "
