@@ -59,6 +59,23 @@ class _Batch:
     rate: np.ndarray
 
 
+def _imu_covariances(seg: _Segment) -> dict:
+    """The rate and acceleration covariances of one sample (`mcap.noise_covariances`), from the
+    noise densities the filter runs with and the sensor's output rate; none when either is
+    missing from the segment (the Imu messages then say "unknown", all zeros)."""
+    from types import SimpleNamespace
+
+    from replay.formats.mcap import noise_covariances
+
+    params = (seg.filter_state or {}).get("params") or {}
+    rate = ((seg.meta or {}).get("sensor") or {}).get("odr_hz")
+    names = ("gyro_noise_rad_s_sqrt_hz", "acc_noise_m_s2_sqrt_hz")
+    if rate is None or not all(n in params for n in names):
+        return {}
+    gyro_cov, acc_cov = noise_covariances(float(rate), SimpleNamespace(**params))
+    return {"gyro_cov": gyro_cov, "acc_cov": acc_cov}
+
+
 def check_dir(directory: Path, create: bool = True) -> str | None:
     """Why recordings cannot be written into `directory` (made if missing), or None if they can:
     asked before the daemon touches the hardware, so a wrong `[record] dir` is one line at start.
@@ -216,7 +233,7 @@ class Recorder:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, sidecar)
-        self._writer = McapWriter(path)
+        self._writer = McapWriter(path, **_imu_covariances(seg))
         self._opened_at = time.monotonic()
         self.files.append(str(path))
         log.info("recording", extra=kv(file=str(path), segment=self._seq))
@@ -316,8 +333,12 @@ def read_estimates(path) -> dict[str, np.ndarray]:
             elif isinstance(rec, Message) and rec.channel_id == channel:
                 payloads.append(rec.data)
     t_ns, v = decode_batch("sensor_msgs/msg/Imu", payloads)
-    cov = v["orientation_covariance"]
-    std = np.sqrt(cov[:, [0, 4, 8]])
+    # The covariance is about the world's axes (R Σ Rᵀ); the filter's 1σ is about the body's.
+    from estimator import rotation
+
+    cov = v["orientation_covariance"].reshape(-1, 3, 3)
+    r = rotation.to_matrix(v["quat"])
+    std = np.sqrt(np.einsum("nji,njk,nki->ni", r, cov, r))
     return {"t_ns": t_ns, "quat": v["quat"], "attitude_std": std, "rate": v["angular_velocity"]}
 
 

@@ -52,6 +52,55 @@ def _msgdef(typename: str) -> bytes:
 # --------------------------------------------------------------------------------------------
 
 
+# The world frames an output can give orientations in, and their names in /tf (REP-103, REP-105).
+WORLDS = {"enu": WORLD, "ned": "world_ned"}
+# ENU -> NED: x_ned = y_enu (north), y_ned = x_enu (east), z_ned = -z_enu; 180° about (1, 1, 0)/√2.
+ENU_TO_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
+
+
+def world_covariance(quat, attitude_std, attitude_cov=None) -> np.ndarray:
+    """(N, 9) row-major orientation covariance about the world's x, y, z axes, rad², from the
+    filter's local error (q_true = q ⊗ Exp(δθ), δθ in the body axes): its full covariance
+    `attitude_cov` (N, 3, 3) when given, else diag(`attitude_std`²) from its 1σ (N, 3). With R
+    the body-to-world matrix of `quat` (N, 4), δθ_world = R δθ, so Σ_world = R Σ Rᵀ.
+
+    Why the world's axes: robot_localization copies orientation_covariance into the covariance
+    of its roll, pitch and yaw state, and for an IMU turns it only by the mounting's yaw
+    (`RosFilter::preparePose`, imuData); roll, pitch, yaw are its world-frame angles. A tilted
+    sensor's poorly known heading must then appear as yaw variance ([8]), not as the variance of
+    whichever body axis happens to be vertical."""
+    from estimator import rotation
+
+    quat = np.asarray(quat, dtype=np.float64)
+    if attitude_cov is None:
+        local = np.asarray(attitude_std, dtype=np.float64) ** 2
+        local = local[:, :, None] * np.eye(3)  # diag(σ²) per sample
+    else:
+        local = np.asarray(attitude_cov, dtype=np.float64)
+    out = np.full((quat.shape[0], 9), np.nan)
+    ok = np.all(np.isfinite(quat), axis=1) & np.all(np.isfinite(local), axis=(1, 2))
+    if np.any(ok):
+        r = rotation.to_matrix(quat[ok])
+        out[ok] = np.einsum("nij,njk,nlk->nil", r, local[ok], r).reshape(-1, 9)
+    return out
+
+
+def noise_covariances(rate_hz: float, params=None) -> tuple[np.ndarray, np.ndarray]:
+    """(3, 3) covariances of one gyro sample (rad²/s²) and one accelerometer sample (m²/s⁴)
+    at `rate_hz`, from white noise densities (N² · rate: the variance of a sample that averages
+    the noise over one period): `params` a `FilterParams` (or anything with its
+    `gyro_noise_rad_s_sqrt_hz` and `acc_noise_m_s2_sqrt_hz`), the filter's defaults if None."""
+    if params is None:
+        from estimator._params import FilterParams
+
+        params = FilterParams()
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ValueError(f"sample rate must be a positive number of Hz, got {rate_hz!r}")
+    gyro = float(params.gyro_noise_rad_s_sqrt_hz) ** 2 * rate_hz
+    acc = float(params.acc_noise_m_s2_sqrt_hz) ** 2 * rate_hz
+    return np.eye(3) * gyro, np.eye(3) * acc
+
+
 class McapWriter:
     """Streaming writer: call `write_raw` / `write_estimates` per batch, then `close` (or use it as
     a context manager). Messages are packed a batch at a time (`mcap_bulk`); chunks are about
@@ -66,23 +115,45 @@ class McapWriter:
         compression: str = "zstd",
         level: int = 1,
         workers: int = 0,
+        frame_id: str = FRAME,
+        world: str = "enu",
+        gyro_cov=None,
+        acc_cov=None,
     ) -> None:
+        """`frame_id`: the sensor's frame in every header (REP-145's `imu_link`); `world`: the
+        frame orientations are given in, "enu" (REP-103) or "ned" (its `world_ned` frame, the
+        orientation and its covariance turned into NED); `gyro_cov`, `acc_cov`: (3, 3) covariance
+        of one gyro (rad²/s²) and accelerometer (m²/s⁴) sample (`noise_covariances`), written in
+        both Imu topics; without them they are all zeros, "unknown" in sensor_msgs/Imu."""
+        if world not in WORLDS:
+            raise ValueError(f"world frame must be one of {', '.join(WORLDS)}, got {world!r}")
+        if not isinstance(frame_id, str) or not frame_id or "\x00" in frame_id:
+            raise ValueError(f"frame_id must be a non-empty frame name, got {frame_id!r}")
         self.path = os.fspath(path)
+        self.world = world
         self._writer = mcap_bulk.BulkWriter(
             self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
             workers=workers,
         )  # fmt: skip
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
+        world_frame = WORLDS[world]
         self._layouts = {
-            RAW: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": FRAME}),
-            ESTIMATE: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": FRAME}),
-            MAG: ros_cdr.Layout.build(ros_cdr.MAGNETIC_FIELD, {"frame_id": FRAME}),
+            RAW: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": frame_id}),
+            ESTIMATE: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": frame_id}),
+            MAG: ros_cdr.Layout.build(ros_cdr.MAGNETIC_FIELD, {"frame_id": frame_id}),
             TF: ros_cdr.Layout.build(
-                ros_cdr.TF_MESSAGE, {"frame_id": WORLD, "child_frame_id": FRAME}
+                ros_cdr.TF_MESSAGE, {"frame_id": world_frame, "child_frame_id": frame_id}
             ),
-            TRUTH: ros_cdr.Layout.build(ros_cdr.QUATERNION_STAMPED, {"frame_id": WORLD}),
+            TRUTH: ros_cdr.Layout.build(ros_cdr.QUATERNION_STAMPED, {"frame_id": world_frame}),
         }
+        self._noise = {}
+        for name, cov in (("angular_velocity", gyro_cov), ("linear_acceleration", acc_cov)):
+            if cov is not None:
+                cov = np.asarray(cov, dtype=np.float64)
+                if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
+                    raise ValueError(f"{name} covariance must be a finite (3, 3) array")
+                self._noise[f"{name}_covariance"] = cov.reshape(9)
 
     def _channel(self, topic: str) -> int:
         if topic not in self._channels:
@@ -104,25 +175,29 @@ class McapWriter:
             self._put(MAG, t_ns, {"magnetic_field": np.asarray(mag) / UT_PER_T})
         cov = np.zeros(9)
         cov[0] = -1.0  # REP 145: orientation not provided
-        self._put(
-            RAW,
-            t_ns,
-            {"orientation_covariance": cov, "angular_velocity": gyr, "linear_acceleration": acc},
-        )
+        values = {
+            "orientation_covariance": cov,
+            "angular_velocity": gyr,
+            "linear_acceleration": acc,
+        }
+        self._put(RAW, t_ns, {**values, **self._noise})
         if truth_quat is not None:
-            self._put(TRUTH, t_ns, {"quat": truth_quat})
+            self._put(TRUTH, t_ns, {"quat": self._to_world(np.asarray(truth_quat))})
 
-    def write_estimates(self, t_ns, quat, attitude_std, rate=None, acc=None) -> None:
+    def write_estimates(
+        self, t_ns, quat, attitude_std, rate=None, acc=None, attitude_cov=None
+    ) -> None:
         """Estimates: quat (N, 4) [w, x, y, z], attitude_std (N, 3) rad; rate (N, 3) rad/s, the
-        bias-corrected body rate, and acc (N, 3) m/s², the measured specific force, when known.
+        bias-corrected body rate, and acc (N, 3) m/s², the measured specific force, when known;
+        attitude_cov (N, 3, 3) rad², the local error's full covariance, when the filter gives it.
 
         As `imu_filter_madgwick` and REP 145 have it, /imu/data carries the rate and acceleration
         beside the orientation; a field not given is marked unknown (covariance[0] = -1) rather
-        than left at zeros that a consumer (robot_localization, say) would take for data."""
+        than left at zeros that a consumer (robot_localization, say) would take for data. The
+        orientation covariance is given about the world's axes (`world_covariance`)."""
         t_ns = np.asarray(t_ns, dtype=np.int64)
-        std = np.asarray(attitude_std, dtype=np.float64)
-        cov = np.zeros((len(t_ns), 9))
-        cov[:, 0], cov[:, 4], cov[:, 8] = std[:, 0] ** 2, std[:, 1] ** 2, std[:, 2] ** 2
+        quat = self._to_world(np.asarray(quat, dtype=np.float64))
+        cov = world_covariance(quat, attitude_std, attitude_cov)
         values = {"quat": quat, "orientation_covariance": cov}
         unknown = np.zeros(9)
         unknown[0] = -1.0
@@ -131,8 +206,18 @@ class McapWriter:
                 values[f"{name}_covariance"] = unknown
             else:
                 values[name] = value
+                if f"{name}_covariance" in self._noise:
+                    values[f"{name}_covariance"] = self._noise[f"{name}_covariance"]
         self._put(ESTIMATE, t_ns, values)
         self._put(TF, t_ns, {"quat": quat})
+
+    def _to_world(self, quat: np.ndarray) -> np.ndarray:
+        """Body-to-ENU orientations as body-to-`self.world`."""
+        if self.world == "enu":
+            return quat
+        from estimator import rotation
+
+        return rotation.multiply(ENU_TO_NED, quat)
 
     def flush(self) -> None:
         """End the chunk under way and push the file to the disk: all written so far is readable."""
@@ -163,21 +248,41 @@ class EstimatesMcapWriter:
     file readable up to the last chunk written."""
 
     def __init__(
-        self, path: str | os.PathLike[str], level: int = ESTIMATES_LEVEL, workers: int = 2
+        self,
+        path: str | os.PathLike[str],
+        level: int = ESTIMATES_LEVEL,
+        workers: int = 2,
+        frame_id: str = FRAME,
+        world: str = "enu",
+        noise=None,
     ) -> None:
-        self._writer = McapWriter(path, level=level, workers=workers)
+        """`noise`: the `FilterParams` whose noise densities give the rate and acceleration
+        covariances (`noise_covariances`, at the first chunk's rate), the defaults if None."""
+        self._args = dict(path=path, level=level, workers=workers, frame_id=frame_id, world=world)
+        self._noise = noise
+        self._writer: McapWriter | None = None
+        if world not in WORLDS:  # said now, not at the first chunk
+            raise ValueError(f"world frame must be one of {', '.join(WORLDS)}, got {world!r}")
 
     def write(self, recording: Recording, estimate, filtered: Recording | None = None) -> None:
         """`recording` as logged; `filtered`, the samples the filter saw (calibrated), when they
         differ: /imu/data's rate and acceleration are those, as the daemon records them."""
+        if self._writer is None:
+            gyro_cov, acc_cov = noise_covariances(_rate_hz(recording), self._noise)
+            self._writer = McapWriter(**self._args, gyro_cov=gyro_cov, acc_cov=acc_cov)
         t_ns = _t_ns(recording)
         self._writer.write_raw(t_ns, recording.gyr, recording.acc, recording.mag, recording.quat)
         seen = recording if filtered is None else filtered
         rate = seen.gyr - estimate.gyro_bias  # the bias is the calibrated gyro's
-        self._writer.write_estimates(t_ns, estimate.quat, estimate.attitude_std, rate, seen.acc)
+        self._writer.write_estimates(
+            t_ns, estimate.quat, estimate.attitude_std, rate, seen.acc,
+            getattr(estimate, "attitude_cov", None),  # the full local covariance, if given
+        )  # fmt: skip
         self._writer.flush()
 
     def close(self) -> None:
+        if self._writer is None:  # no chunk came: still a valid, empty file
+            self._writer = McapWriter(**self._args)
         self._writer.close()
 
     def __enter__(self) -> EstimatesMcapWriter:
@@ -188,16 +293,24 @@ class EstimatesMcapWriter:
 
 
 def write_mcap(
-    path: str | os.PathLike[str], recording: Recording, estimate=None, batch: int = 8192
+    path: str | os.PathLike[str],
+    recording: Recording,
+    estimate=None,
+    batch: int = 8192,
+    frame_id: str = FRAME,
+    world: str = "enu",
+    noise=None,
 ) -> None:
     """Write a whole recording (and optionally its estimate) as MCAP, `batch` samples of every
-    topic at a time, so a streaming reader finds the topics side by side in the file."""
+    topic at a time, so a streaming reader finds the topics side by side in the file. `frame_id`,
+    `world`, `noise`: as `EstimatesMcapWriter`'s."""
     t_ns = _t_ns(recording)
 
     def part(a, i, j):
         return None if a is None else a[i:j]
 
-    with McapWriter(path) as w:
+    gyro_cov, acc_cov = noise_covariances(_rate_hz(recording), noise)
+    with McapWriter(path, frame_id=frame_id, world=world, gyro_cov=gyro_cov, acc_cov=acc_cov) as w:
         for i in range(0, len(recording), batch):
             j = min(i + batch, len(recording))
             w.write_raw(
@@ -215,6 +328,17 @@ def write_mcap(
                     recording.gyr[i:j] - estimate.gyro_bias[i:j],
                     recording.acc[i:j],
                 )
+
+
+def _rate_hz(recording: Recording) -> float:
+    """The recording's nominal rate, else its median sample rate (a log without a nominal one)."""
+    if np.isfinite(recording.rate_hz) and recording.rate_hz > 0:
+        return float(recording.rate_hz)
+    steps = np.diff(recording.t)
+    steps = steps[np.isfinite(steps) & (steps > 0)]
+    if steps.size == 0:
+        return 1.0  # a single sample: any rate; its covariances then say little either way
+    return float(1.0 / np.median(steps))
 
 
 def _t_ns(recording: Recording) -> np.ndarray:

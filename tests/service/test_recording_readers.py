@@ -80,3 +80,30 @@ def test_recover_of_a_missing_file_is_one_line(tmp_path, capsys):
     assert err.strip() == f"orient recover: error: {tmp_path / 'none.mcap'}: no such file"
     with pytest.raises(SystemExit):
         main(["recover"])
+
+
+def test_recordings_carry_the_noise_covariances_of_the_filter_and_sensor(tmp_path):
+    """The daemon's Imu messages: rate and acceleration covariances N² · ODR from the filter's
+    densities (here set in [filter]) and the sensor's 500 Hz, not zeros."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    rec_dir = tmp_path / "rec"
+    extra = "[filter]\ngyro_noise_rad_s_sqrt_hz = 0.0002\nacc_noise_m_s2_sqrt_hz = 0.004"
+    with DaemonProcess(
+        tmp_path, sensor=RATE, record=f'[record]\ndir = "{rec_dir}"', extra=extra
+    ) as d:
+        d.wait_ready()
+        time.sleep(1.0)
+        assert d.stop()[0] == 0, d.log()
+    (path,) = sorted(rec_dir.glob("*.mcap"))
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    with AnyReader([path], default_typestore=store) as reader:
+        for topic in (mcap.RAW, mcap.ESTIMATE):
+            conn = next(c for c in reader.connections if c.topic == topic)
+            _, _, raw = next(reader.messages([conn]))
+            msg = reader.deserialize(raw, conn.msgtype)
+            assert msg.angular_velocity_covariance[0] == pytest.approx(0.0002**2 * 500)
+            assert msg.angular_velocity_covariance[4] == pytest.approx(0.0002**2 * 500)
+            assert msg.linear_acceleration_covariance[8] == pytest.approx(0.004**2 * 500)
+            assert msg.linear_acceleration_covariance[1] == 0.0
