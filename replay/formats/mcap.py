@@ -6,7 +6,7 @@ Topics (all stamps int64 ns, header.stamp = MCAP log time):
 | --- | --- | --- |
 | `/imu/data_raw` | sensor_msgs/msg/Imu | raw gyro (rad/s) and accelerometer (m/s²); orientation_covariance[0] = -1 (no orientation) |
 | `/imu/mag` | sensor_msgs/msg/MagneticField | magnetometer in tesla (the Recording holds µT) |
-| `/imu/data` | sensor_msgs/msg/Imu | the estimate: orientation, its covariance diag(attitude_std²) (rad², local error) |
+| `/imu/data` | sensor_msgs/msg/Imu | the estimate: orientation, its covariance about the world's axes (rad², `world_covariance`) |
 | `/tf` | tf2_msgs/msg/TFMessage | world -> imu_link, the estimate, so Foxglove shows it in 3D |
 | `/imu/truth` | geometry_msgs/msg/QuaternionStamped | ground truth, when the recording has it (synthetic) |
 
