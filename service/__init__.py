@@ -2,3 +2,7 @@
 
 May import `estimator`, `drivers` and `replay`.
 """
+
+# The one place the package's version is written: pyproject.toml reads it from here (setuptools'
+# `attr:`), `orient --version` prints it.
+__version__ = "0.1.0"

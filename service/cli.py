@@ -401,9 +401,12 @@ def _run_status(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from service import __version__
+
     parser = argparse.ArgumentParser(
         prog="orient", description="IMU orientation: estimate, replay, simulate."
     )
+    parser.add_argument("--version", action="version", version=f"orient {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_demo(sub)
     _add_synth(sub)

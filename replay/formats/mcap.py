@@ -147,13 +147,19 @@ class McapWriter:
             ),
             TRUTH: ros_cdr.Layout.build(ros_cdr.QUATERNION_STAMPED, {"frame_id": world_frame}),
         }
-        self._noise = {}
+        self._noise: dict[str, np.ndarray] = {}
+        self.set_noise_covariances(gyro_cov, acc_cov)
+
+    def set_noise_covariances(self, gyro_cov, acc_cov) -> None:
+        """The (3, 3) covariances written with the samples from now on (None: all zeros)."""
+        noise = {}
         for name, cov in (("angular_velocity", gyro_cov), ("linear_acceleration", acc_cov)):
             if cov is not None:
                 cov = np.asarray(cov, dtype=np.float64)
                 if cov.shape != (3, 3) or not np.all(np.isfinite(cov)):
                     raise ValueError(f"{name} covariance must be a finite (3, 3) array")
-                self._noise[f"{name}_covariance"] = cov.reshape(9)
+                noise[f"{name}_covariance"] = cov.reshape(9)
+        self._noise = noise
 
     def _channel(self, topic: str) -> int:
         if topic not in self._channels:
@@ -258,18 +264,18 @@ class EstimatesMcapWriter:
     ) -> None:
         """`noise`: the `FilterParams` whose noise densities give the rate and acceleration
         covariances (`noise_covariances`, at the first chunk's rate), the defaults if None."""
-        self._args = dict(path=path, level=level, workers=workers, frame_id=frame_id, world=world)
+        self._writer = McapWriter(
+            path, level=level, workers=workers, frame_id=frame_id, world=world
+        )  # opened now: a place we cannot write is said before any work
         self._noise = noise
-        self._writer: McapWriter | None = None
-        if world not in WORLDS:  # said now, not at the first chunk
-            raise ValueError(f"world frame must be one of {', '.join(WORLDS)}, got {world!r}")
+        self._noise_set = False
 
     def write(self, recording: Recording, estimate, filtered: Recording | None = None) -> None:
         """`recording` as logged; `filtered`, the samples the filter saw (calibrated), when they
         differ: /imu/data's rate and acceleration are those, as the daemon records them."""
-        if self._writer is None:
-            gyro_cov, acc_cov = noise_covariances(_rate_hz(recording), self._noise)
-            self._writer = McapWriter(**self._args, gyro_cov=gyro_cov, acc_cov=acc_cov)
+        if not self._noise_set:  # the rate is known with the first chunk
+            self._writer.set_noise_covariances(*noise_covariances(_rate_hz(recording), self._noise))
+            self._noise_set = True
         t_ns = _t_ns(recording)
         self._writer.write_raw(t_ns, recording.gyr, recording.acc, recording.mag, recording.quat)
         seen = recording if filtered is None else filtered
@@ -281,8 +287,6 @@ class EstimatesMcapWriter:
         self._writer.flush()
 
     def close(self) -> None:
-        if self._writer is None:  # no chunk came: still a valid, empty file
-            self._writer = McapWriter(**self._args)
         self._writer.close()
 
     def __enter__(self) -> EstimatesMcapWriter:
