@@ -76,6 +76,22 @@ def _imu_covariances(seg: _Segment) -> dict:
     return {"gyro_cov": gyro_cov, "acc_cov": acc_cov}
 
 
+def _monotonic_to_wall(t_ns: int) -> int:
+    """What to add to stamps in the clock of `t_ns` (a sample's) to make them wall-clock time:
+    time.time_ns() - time.monotonic_ns() for a host-monotonic stamp; 0 when the stamp is wall
+    time already (a CAN interface that stamps frames with the system clock)."""
+    mono, wall = time.monotonic_ns(), time.time_ns()
+    return 0 if abs(t_ns - wall) < abs(t_ns - mono) else wall - mono
+
+
+def clock_offset(path) -> int:
+    """A recording's `monotonic_to_wall_ns` (its sidecar's), 0 for files without one."""
+    side = Path(path).with_suffix(".segment.json")
+    if not side.is_file():
+        return 0
+    return int((json.loads(side.read_text()).get("clock") or {}).get("monotonic_to_wall_ns", 0))
+
+
 def check_dir(directory: Path, create: bool = True) -> str | None:
     """Why recordings cannot be written into `directory` (made if missing), or None if they can:
     asked before the daemon touches the hardware, so a wrong `[record] dir` is one line at start.
@@ -121,6 +137,10 @@ class Recorder:
         self._last_flush = 0.0
         self._pending: list[_Batch] = []
         self._seq = 0
+        # Added to the samples' stamps in the files: header.stamp and log_time are the system
+        # (wall) clock, as ROS 2 and Foxglove expect; fixed for a run at its first file, so the
+        # monotonic stamp is exactly `stamp - offset` (the sidecar's `clock`).
+        self._clock_offset: int | None = None
         self._thread = threading.Thread(target=self._run, name="recorder", daemon=True)
 
     # -- the estimation loop's side ---------------------------------------------------------
@@ -227,6 +247,13 @@ class Recorder:
             "filter_state": seg.filter_state,
             **seg.meta,
         }
+        if self._clock_offset is None:
+            self._clock_offset = _monotonic_to_wall(int(seg.t0_ns))
+        doc["clock"] = {
+            "stamps": "system clock (wall), ns since the Unix epoch: header.stamp and log_time",
+            "monotonic_to_wall_ns": self._clock_offset,
+            "note": "the daemon's own (monotonic) stamp of a message is its stamp minus this",
+        }
         tmp = sidecar.with_suffix(".tmp")
         with open(tmp, "w", encoding="utf-8") as f:  # durable before the MCAP that needs it
             f.write(json.dumps(doc))
@@ -252,7 +279,7 @@ class Recorder:
             parts = [getattr(b, name) for b in pending]
             return None if parts[0] is None else np.concatenate(parts)
 
-        t_ns = cat("t_ns")
+        t_ns = cat("t_ns") + np.int64(self._clock_offset or 0)
         self._writer.write_raw(t_ns, cat("gyr"), cat("acc"), cat("mag"))
         self._writer.write_estimates(
             t_ns, cat("quat"), cat("attitude_std"), cat("rate"), cat("acc")
@@ -310,7 +337,8 @@ class Recorder:
 
 
 def read_estimates(path) -> dict[str, np.ndarray]:
-    """The `/imu/data` estimates of a recording (also a cut-off one): t_ns, quat, attitude_std."""
+    """The `/imu/data` estimates of a recording (also a cut-off one): t_ns (wall clock, as in the
+    file), monotonic_ns (the daemon's clock, from the sidecar), quat, attitude_std, rate."""
     from mcap.exceptions import McapError
     from mcap.records import Channel, Message
 
@@ -339,7 +367,13 @@ def read_estimates(path) -> dict[str, np.ndarray]:
     cov = v["orientation_covariance"].reshape(-1, 3, 3)
     r = rotation.to_matrix(v["quat"])
     std = np.sqrt(np.einsum("nji,njk,nki->ni", r, cov, r))
-    return {"t_ns": t_ns, "quat": v["quat"], "attitude_std": std, "rate": v["angular_velocity"]}
+    return {
+        "t_ns": t_ns,  # the file's stamps: wall clock
+        "monotonic_ns": t_ns - np.int64(clock_offset(path)),  # the daemon's own
+        "quat": v["quat"],
+        "attitude_std": std,
+        "rate": v["angular_velocity"],
+    }
 
 
 def replay_segment(path, chunk: int = 4096):
@@ -357,7 +391,8 @@ def replay_segment(path, chunk: int = 4096):
         warnings.simplefilter("ignore")  # a cut-off file says so; we read what is there
         rec = read_mcap(path)
     t_ns = np.asarray(rec.meta["t_ns"], dtype=np.int64)
-    t = (t_ns - np.int64(side["t0_ns"])).astype(np.float64) / 1e9
+    offset = np.int64((side.get("clock") or {}).get("monotonic_to_wall_ns", 0))
+    t = (t_ns - offset - np.int64(side["t0_ns"])).astype(np.float64) / 1e9
     f = OrientationFilter.from_state(side["filter_state"])
     parts = []
     for i in range(0, len(t), chunk):

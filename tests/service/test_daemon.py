@@ -15,7 +15,7 @@ import pytest
 from estimator import OrientationFilter, rotation
 from replay.formats.mcap import read_mcap
 from service.message import Status
-from service.record import read_estimates, replay_segment
+from service.record import clock_offset, read_estimates, replay_segment
 
 from .daemon_helpers import REPO, DaemonProcess, collect
 
@@ -127,8 +127,17 @@ def test_replay_of_the_recording_reproduces_the_live_estimates(tmp_path):
     std = np.concatenate([p.attitude_std for p in parts])
     assert np.max(np.abs(std - written["attitude_std"])) < 1e-12
     # And the live messages are those very estimates.
-    idx = np.searchsorted(written["t_ns"], live["t_ns"])
-    assert np.all(written["t_ns"][idx] == live["t_ns"])
+    # (The file is stamped with the wall clock; the live messages with the daemon's monotonic one.)
+    idx = np.searchsorted(written["monotonic_ns"], live["t_ns"])
+    assert np.all(written["monotonic_ns"][idx] == live["t_ns"])
+    offset = written["t_ns"][0] - written["monotonic_ns"][0]
+    assert abs(int(written["t_ns"][-1]) - time.time_ns()) < 60e9  # wall time, not since boot
+    assert (
+        offset
+        == json.loads(path.with_suffix(".segment.json").read_text())["clock"][
+            "monotonic_to_wall_ns"
+        ]
+    )
     assert np.max(np.abs(written["quat"][idx] - live["quat"])) < 1e-12
     # `orient replay` runs on it.
     out = subprocess.run(
@@ -176,7 +185,7 @@ def test_recording_survives_sigkill_up_to_its_last_flush(tmp_path):
     (path,) = _mcaps(rec_dir)
     with pytest.warns(UserWarning, match="ends early"):
         rec = read_mcap(path)
-    last = int(rec.meta["t_ns"][-1])
+    last = int(rec.meta["t_ns"][-1]) - clock_offset(path)  # the file's wall stamps, as monotonic
     assert (killed_ns - last) / 1e9 < 1.0  # at most the flush interval (0.5 s) and a burst
     est = read_estimates(path)
     assert len(est["t_ns"]) >= len(rec) - 600 and len(est["t_ns"]) > 500
