@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,16 +16,19 @@ import zmq
 
 from replay.formats.mcap import read_mcap
 from service.message import Status
+from service.record import clock_offset
 
 from .daemon_helpers import DaemonProcess, collect
 
 SENSOR = 'rate_hz = 500.0\nchip = "mpu9250"\nscenario = "slow-rotation"\n'
 
 
-def _read(path):
+def _recorded_ns(path) -> np.ndarray:
+    """The samples' stamps in a recording, on the daemon's monotonic clock (the live messages'):
+    the file holds wall-clock stamps, the sidecar beside it the offset."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return read_mcap(path)
+        return np.asarray(read_mcap(path).meta["t_ns"]) - clock_offset(path)
 
 
 def _contiguous(recs) -> bool:
@@ -61,7 +65,7 @@ def test_i2c_errors_and_a_chip_reset_mid_run(tmp_path):
     assert "re-initialising" in log and "level=warning" in log
     # Nothing recorded before (or after) the faults is lost.
     (path,) = sorted(rec_dir.glob("*.mcap"))
-    recorded = np.asarray(_read(path).meta["t_ns"])
+    recorded = _recorded_ns(path)
     assert np.isin(recs["t_ns"], recorded).all()
 
 
@@ -96,7 +100,7 @@ def _check_full_disk(recs, st, rec_copy):
     failed = np.flatnonzero(recs["flags"] & Status.RECORDING_FAILED)
     assert len(failed) and len(recs) - failed[0] > 300  # publishing went on after the failure
     # What was flushed before the disk filled is all there, without holes.
-    _no_holes(np.asarray(_read(rec_copy).meta["t_ns"]), recs, minimum=200)
+    _no_holes(_recorded_ns(rec_copy), recs, minimum=200)
 
 
 def _no_holes(t, recs, minimum):
@@ -132,6 +136,8 @@ def test_a_full_disk_stops_the_recording_not_the_estimation(tmp_path):
         (name,) = [p for p in __import__("os").listdir(inside) if p.endswith(".mcap")]
         copy = tmp_path / name
         shutil.copy(f"{inside}/{name}", copy)
+        side = Path(name).with_suffix(".segment.json").name
+        shutil.copy(f"{inside}/{side}", tmp_path / side)
         assert d.stop()[0] == 0, d.log()
     assert "recording stopped" in d.log()
     _check_full_disk(recs, st, copy)
@@ -152,7 +158,7 @@ def test_an_injected_write_error_stops_the_recording_and_keeps_what_was_flushed(
     assert _contiguous(recs)
     (path,) = sorted(rec_dir.glob("*.mcap"))
     # Everything up to the last flush before the fault (1.5 s after start, flushed every 0.2 s).
-    _no_holes(np.asarray(_read(path).meta["t_ns"]), recs, minimum=500)
+    _no_holes(_recorded_ns(path), recs, minimum=500)
 
 
 def test_a_subscriber_that_stops_reading_stalls_nothing(tmp_path):
