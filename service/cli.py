@@ -7,6 +7,7 @@
                                       the robot daemon: estimate, publish (ZeroMQ), record (MCAP)
     orient listen                     print the daemon's live orientation
     orient status                     the daemon's rate, dropped samples, bias, errors, uptime
+    orient recover FILE.mcap...       make recordings cut off mid-write whole (summary, indexes)
     orient calibrate LOG -o calib.toml    fit the sensor's errors (JAX, optimistix, emcee)
     orient noise LOG                  Allan deviation: noise density, bias random walk
     orient delay LOG                  the gyro's delay behind a reference, and its compensation
@@ -412,9 +413,12 @@ def _run_status(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from service import __version__
+
     parser = argparse.ArgumentParser(
         prog="orient", description="IMU orientation: estimate, replay, simulate."
     )
+    parser.add_argument("--version", action="version", version=f"orient {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_demo(sub)
     _add_synth(sub)
@@ -422,6 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_daemon(sub)
     _add_listen(sub)
     _add_status(sub)
+    from service.record import add_recover_parser
+
+    add_recover_parser(sub)
     from service.calibrate_cli import add_parsers as _add_calibration
 
     _add_calibration(sub)  # calibrate, noise, delay

@@ -32,7 +32,7 @@ import numpy as np
 from service.config import RecordConfig
 from service.logs import kv
 
-__all__ = ["Recorder", "read_estimates", "replay_segment"]
+__all__ = ["Recorder", "add_recover_parser", "read_estimates", "recover", "replay_segment"]
 
 log = logging.getLogger("orient.record")
 
@@ -57,6 +57,39 @@ class _Batch:
     quat: np.ndarray
     attitude_std: np.ndarray
     rate: np.ndarray
+
+
+def _imu_covariances(seg: _Segment) -> dict:
+    """The rate and acceleration covariances of one sample (`mcap.noise_covariances`), from the
+    noise densities the filter runs with and the sensor's output rate; none when either is
+    missing from the segment (the Imu messages then say "unknown", all zeros)."""
+    from types import SimpleNamespace
+
+    from replay.formats.mcap import noise_covariances
+
+    params = (seg.filter_state or {}).get("params") or {}
+    rate = ((seg.meta or {}).get("sensor") or {}).get("odr_hz")
+    names = ("gyro_noise_rad_s_sqrt_hz", "acc_noise_m_s2_sqrt_hz")
+    if rate is None or not all(n in params for n in names):
+        return {}
+    gyro_cov, acc_cov = noise_covariances(float(rate), SimpleNamespace(**params))
+    return {"gyro_cov": gyro_cov, "acc_cov": acc_cov}
+
+
+def _monotonic_to_wall(t_ns: int) -> int:
+    """What to add to stamps in the clock of `t_ns` (a sample's) to make them wall-clock time:
+    time.time_ns() - time.monotonic_ns() for a host-monotonic stamp; 0 when the stamp is wall
+    time already (a CAN interface that stamps frames with the system clock)."""
+    mono, wall = time.monotonic_ns(), time.time_ns()
+    return 0 if abs(t_ns - wall) < abs(t_ns - mono) else wall - mono
+
+
+def clock_offset(path) -> int:
+    """A recording's `monotonic_to_wall_ns` (its sidecar's), 0 for files without one."""
+    side = Path(path).with_suffix(".segment.json")
+    if not side.is_file():
+        return 0
+    return int((json.loads(side.read_text()).get("clock") or {}).get("monotonic_to_wall_ns", 0))
 
 
 def check_dir(directory: Path, create: bool = True) -> str | None:
@@ -104,6 +137,10 @@ class Recorder:
         self._last_flush = 0.0
         self._pending: list[_Batch] = []
         self._seq = 0
+        # Added to the samples' stamps in the files: header.stamp and log_time are the system
+        # (wall) clock, as ROS 2 and Foxglove expect; fixed for a run at its first file, so the
+        # monotonic stamp is exactly `stamp - offset` (the sidecar's `clock`).
+        self._clock_offset: int | None = None
         self._thread = threading.Thread(target=self._run, name="recorder", daemon=True)
 
     # -- the estimation loop's side ---------------------------------------------------------
@@ -210,13 +247,20 @@ class Recorder:
             "filter_state": seg.filter_state,
             **seg.meta,
         }
+        if self._clock_offset is None:
+            self._clock_offset = _monotonic_to_wall(int(seg.t0_ns))
+        doc["clock"] = {
+            "stamps": "system clock (wall), ns since the Unix epoch: header.stamp and log_time",
+            "monotonic_to_wall_ns": self._clock_offset,
+            "note": "the daemon's own (monotonic) stamp of a message is its stamp minus this",
+        }
         tmp = sidecar.with_suffix(".tmp")
         with open(tmp, "w", encoding="utf-8") as f:  # durable before the MCAP that needs it
             f.write(json.dumps(doc))
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, sidecar)
-        self._writer = McapWriter(path)
+        self._writer = McapWriter(path, **_imu_covariances(seg))
         self._opened_at = time.monotonic()
         self.files.append(str(path))
         log.info("recording", extra=kv(file=str(path), segment=self._seq))
@@ -235,7 +279,7 @@ class Recorder:
             parts = [getattr(b, name) for b in pending]
             return None if parts[0] is None else np.concatenate(parts)
 
-        t_ns = cat("t_ns")
+        t_ns = cat("t_ns") + np.int64(self._clock_offset or 0)
         self._writer.write_raw(t_ns, cat("gyr"), cat("acc"), cat("mag"))
         self._writer.write_estimates(
             t_ns, cat("quat"), cat("attitude_std"), cat("rate"), cat("acc")
@@ -293,12 +337,13 @@ class Recorder:
 
 
 def read_estimates(path) -> dict[str, np.ndarray]:
-    """The `/imu/data` estimates of a recording (also a cut-off one): t_ns, quat, attitude_std."""
+    """The `/imu/data` estimates of a recording (also a cut-off one): t_ns (wall clock, as in the
+    file), monotonic_ns (the daemon's clock, from the sidecar), quat, attitude_std, rate."""
     from mcap.exceptions import McapError
     from mcap.records import Channel, Message
-    from mcap.stream_reader import StreamReader
 
     from replay.formats.mcap import ESTIMATE, decode_batch
+    from replay.formats.mcap_bulk import StreamReader  # skips the Message Index records
 
     payloads: list[bytes] = []
     channel = None
@@ -316,9 +361,19 @@ def read_estimates(path) -> dict[str, np.ndarray]:
             elif isinstance(rec, Message) and rec.channel_id == channel:
                 payloads.append(rec.data)
     t_ns, v = decode_batch("sensor_msgs/msg/Imu", payloads)
-    cov = v["orientation_covariance"]
-    std = np.sqrt(cov[:, [0, 4, 8]])
-    return {"t_ns": t_ns, "quat": v["quat"], "attitude_std": std, "rate": v["angular_velocity"]}
+    # The covariance is about the world's axes (R Σ Rᵀ); the filter's 1σ is about the body's.
+    from estimator import rotation
+
+    cov = v["orientation_covariance"].reshape(-1, 3, 3)
+    r = rotation.to_matrix(v["quat"])
+    std = np.sqrt(np.einsum("nji,njk,nki->ni", r, cov, r))
+    return {
+        "t_ns": t_ns,  # the file's stamps: wall clock
+        "monotonic_ns": t_ns - np.int64(clock_offset(path)),  # the daemon's own
+        "quat": v["quat"],
+        "attitude_std": std,
+        "rate": v["angular_velocity"],
+    }
 
 
 def replay_segment(path, chunk: int = 4096):
@@ -336,7 +391,8 @@ def replay_segment(path, chunk: int = 4096):
         warnings.simplefilter("ignore")  # a cut-off file says so; we read what is there
         rec = read_mcap(path)
     t_ns = np.asarray(rec.meta["t_ns"], dtype=np.int64)
-    t = (t_ns - np.int64(side["t0_ns"])).astype(np.float64) / 1e9
+    offset = np.int64((side.get("clock") or {}).get("monotonic_to_wall_ns", 0))
+    t = (t_ns - offset - np.int64(side["t0_ns"])).astype(np.float64) / 1e9
     f = OrientationFilter.from_state(side["filter_state"])
     parts = []
     for i in range(0, len(t), chunk):
@@ -344,3 +400,53 @@ def replay_segment(path, chunk: int = 4096):
         mag = None if rec.mag is None else rec.mag[i:j]
         parts.append(f.update(t[i:j], rec.gyr[i:j], rec.acc[i:j], mag))
     return _concatenate(parts), t_ns
+
+
+# ---------------------------------------------------------------------------------------------
+# Recovering a file cut off mid-write
+# ---------------------------------------------------------------------------------------------
+
+
+def recover(paths, out_dir=None, echo=print) -> int:
+    """Make recordings cut off by SIGKILL or a power cut whole (`replay.formats.mcap_bulk.recover`):
+    each keeps every chunk up to its last flush and gets the summary indexed readers need
+    (rosbags, Foxglove). In place, or into `out_dir`. Returns the exit code: 0, or 1 when a file
+    had nothing that could be kept."""
+    from replay.formats import mcap_bulk
+
+    code = 0
+    if out_dir is not None:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    for path in map(Path, paths):
+        if not path.is_file():
+            raise ValueError(f"{path}: no such file")
+        if mcap_bulk.complete(path) and out_dir is None:
+            note = "complete already; re-indexed"
+        else:
+            note = None
+        target = Path(out_dir) / path.name if out_dir is not None else path
+        kept = mcap_bulk.recover(path, target)
+        if kept["messages"] == 0:
+            code = 1
+        if note is None:
+            note = (
+                f"cut off: {kept['bytes_dropped']} bytes after the last complete chunk left out"
+                if kept["cut"]
+                else "complete"
+            )
+        echo(f"{target}: {kept['messages']} messages in {kept['chunks']} chunks ({note})")
+    return code
+
+
+def add_recover_parser(sub) -> None:
+    """`orient recover FILE.mcap...`"""
+    p = sub.add_parser(
+        "recover",
+        help="make MCAP recordings cut off mid-write (SIGKILL, power cut) whole again",
+        description="Rewrite each file with every chunk up to its last flush, its message "
+        "indexes and a summary, so that indexed readers (rosbags, Foxglove) read all of it. "
+        "In place (the file is replaced only once the new one is complete), or into --out-dir.",
+    )
+    p.add_argument("files", nargs="+", help="MCAP files")
+    p.add_argument("--out-dir", help="write the recovered files here instead of in place")
+    p.set_defaults(run=lambda args: recover(args.files, args.out_dir))
