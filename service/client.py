@@ -23,7 +23,7 @@ import numpy as np
 import zmq
 
 from service import message
-from service.config import default_endpoints
+from service.config import MAX_REQUEST_BYTES, default_endpoints
 
 __all__ = ["Control", "DaemonUnavailable", "Subscriber"]
 
@@ -110,8 +110,13 @@ class Control:
         return self.sock
 
     def request(self, cmd: str, **args) -> dict:
+        raw = json.dumps({"cmd": cmd, **args}).encode()
+        if len(raw) > MAX_REQUEST_BYTES:  # the daemon would drop it unanswered
+            raise ValueError(
+                f"control request of {len(raw)} bytes; the daemon takes at most {MAX_REQUEST_BYTES}"
+            )
         sock = self._socket()
-        sock.send(json.dumps({"cmd": cmd, **args}).encode())
+        sock.send(raw)
         if not sock.poll(int(self.timeout * 1000)):
             sock.close(linger=0)  # a REQ socket that got no reply cannot send again
             self.sock = None

@@ -77,6 +77,9 @@ def default_runtime_dir() -> Path:
     return fallback
 
 
+MAX_REQUEST_BYTES = 64 * 1024  # control requests are a few dozen bytes; the daemon drops larger
+
+
 def default_endpoints(runtime_dir: Path | None = None) -> tuple[str, str]:
     """(estimate PUB endpoint, control REP endpoint): ipc sockets in the runtime dir."""
     d = runtime_dir or default_runtime_dir()

@@ -65,6 +65,7 @@ DISPLAY_TTY_S = 0.1  # refresh of the live line on a terminal
 DISPLAY_LINE_S = 1.0  # one line a second when stdout is not a terminal
 SATURATION_LOG_S = 10.0  # saturation warnings: the first at once, then at most one this often
 SATURATION_SHOW_S = 1.0  # the live line's [SATURATED] marker stays this long after the last one
+CONTROL_CHECK_S = 0.5  # how often the loop checks that the control thread is alive
 
 
 def load_calibration(cfg: DaemonConfig):
@@ -262,6 +263,9 @@ class Daemon:
                 "control": self.control.endpoint,
                 "messages": self.publisher.sent,
                 "dropped": self.publisher.would_block,
+                "control_answered": self.control.answered,
+                "control_refused": self.control.refused,
+                "control_restarts": self.control.restarts,
             },
             "recording": None if self.recorder is None else self.recorder.info(),
         }
@@ -404,6 +408,7 @@ class Daemon:
         from drivers.errors import DriverError
 
         failing = 0  # reads failed in a row
+        next_check, control_ok = now + CONTROL_CHECK_S, True
         next_fail_log = now
         while not self._stop:
             if self.faults is not None:
@@ -440,7 +445,12 @@ class Daemon:
                 self._publish_status()
             elif self.degraded == "starting" and now - self.start_mono > 5.0:
                 self.degraded = "no data since start"
-            if wd_s is not None and now >= next_wd:
+            if now >= next_check:
+                control_ok = self._watch_control()
+                next_check = now + CONTROL_CHECK_S
+            if wd_s is not None and now >= next_wd and control_ok:
+                # A control socket that is down and cannot be bound again stops the pings:
+                # systemd's watchdog then restarts the whole daemon.
                 self.notifier.watchdog()
                 next_wd = now + wd_s
             if now >= next_status:
@@ -466,6 +476,21 @@ class Daemon:
                 next_poll = time.monotonic()  # fell behind: do not try to catch up in a burst
         log.info("stop requested")
         return 0
+
+    def _watch_control(self) -> bool:
+        """Restart the control thread if it died (logged); False while it cannot be restarted."""
+        ctl = self.control
+        if ctl.alive:
+            return True
+        log.error("control socket thread died; restarting it", extra=kv(endpoint=ctl.endpoint))
+        try:
+            ctl.restart()
+        except Exception as exc:  # any failure to bind again is the same to us
+            log.error("control socket restart failed", extra=kv(error=str(exc)))
+            self.degraded = self.degraded or "control socket down"
+            return False
+        log.info("control socket restarted", extra=kv(restarts=ctl.restarts))
+        return True
 
     def _process(self, batch, calibrate) -> None:
         t_ns = batch.t_ns

@@ -10,7 +10,8 @@ The control socket is served on its own thread:
                                                  between the two estimates around T
     {"cmd": "ping"}                           -> {"ok": true}
 
-Requests and replies are UTF-8 JSON; an error reply is {"ok": false, "error": "..."}.
+Requests and replies are UTF-8 JSON, one frame of at most MAX_REQUEST_BYTES; an error reply is
+{"ok": false, "error": "..."}.
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ import numpy as np
 import zmq
 
 from estimator import rotation
+from service.config import MAX_REQUEST_BYTES
 from service.logs import kv
 
-__all__ = ["ControlServer", "History", "Publisher", "prepare_endpoint"]
+__all__ = ["MAX_REQUEST_BYTES", "ControlServer", "History", "Publisher", "prepare_endpoint"]
 
 log = logging.getLogger("orient.publish")
 
@@ -161,8 +163,19 @@ class History:
         }
 
 
+_MAX_FRAMES = 8  # routing envelope + one request frame, with room for a few relays in between
+
+
 class ControlServer:
-    """A REP socket answered on its own thread (status and orientation queries)."""
+    """The control socket answered on its own thread (status and orientation queries).
+
+    A ROUTER socket, not a REP: a REP socket goes into an error state for good after one bad
+    exchange (a request of two frames, a peer gone before the reply), a ROUTER has no state to
+    break. Any input gets an error reply or is dropped; nothing ends the thread but `stop()`.
+    Frames over MAX_REQUEST_BYTES are refused by ZeroMQ itself (the peer is disconnected), so a
+    large request never reaches memory or the JSON decoder, and decoding happens here, never on
+    the estimation thread. `alive` says whether the thread runs; `restart()` binds anew.
+    """
 
     def __init__(
         self,
@@ -177,17 +190,47 @@ class ControlServer:
         self._status = status
         self._history = history
         self._stop = threading.Event()
+        self.answered = 0
+        self.refused = 0  # requests answered with an error (malformed, unknown command)
+        self.restarts = 0
         # Bound in the caller's thread: a bind error surfaces at start, as one line.
-        self.sock = _bound(ctx, zmq.REP, endpoint, LINGER=0)
-        self._thread = threading.Thread(target=self._run, name="control", daemon=True)
+        self.sock = self._bind()
+        self._thread = self._new_thread()
+
+    def _bind(self) -> zmq.Socket:
+        return _bound(self._ctx, zmq.ROUTER, self.endpoint, LINGER=0, MAXMSGSIZE=MAX_REQUEST_BYTES)
+
+    def _new_thread(self) -> threading.Thread:
+        return threading.Thread(target=self._run, name="control", daemon=True)
 
     def start(self) -> None:
+        self._thread.start()
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def restart(self) -> None:
+        """After the thread died: a new socket and thread (ValueError if it cannot bind)."""
+        self._thread.join(0.5)
+        try:
+            self.sock.close(linger=0)
+        except zmq.ZMQError:
+            pass
+        if self.endpoint.startswith("ipc://"):  # our own socket file, left by the closed socket
+            try:
+                os.unlink(self.endpoint[len("ipc://") :])
+            except OSError:
+                pass
+        self.sock = self._bind()
+        self._thread = self._new_thread()
+        self.restarts += 1
         self._thread.start()
 
     def _answer(self, raw: bytes) -> dict:
         try:
             req = json.loads(raw)
-        except (ValueError, UnicodeDecodeError):
+        except (ValueError, UnicodeDecodeError, RecursionError):
             return {"ok": False, "error": "request must be UTF-8 JSON"}
         if not isinstance(req, dict):
             return {"ok": False, "error": 'request must be a JSON object like {"cmd": "status"}'}
@@ -200,30 +243,76 @@ class ControlServer:
             t = req.get("t_ns")
             if isinstance(t, bool) or not isinstance(t, int):
                 return {"ok": False, "error": "orientation_at needs an integer t_ns"}
+            if not -(2**63) <= t < 2**63:
+                return {"ok": False, "error": "orientation_at: t_ns must fit in int64 nanoseconds"}
             return self._history.at(t)
-        return {"ok": False, "error": f"unknown cmd {cmd!r}; known: status, orientation_at, ping"}
+        if not isinstance(cmd, str):
+            cmd = type(cmd).__name__
+        return {
+            "ok": False,
+            "error": f"unknown cmd {cmd[:40]!r}; known: status, orientation_at, ping",
+        }
+
+    def _recv(self) -> list[bytes] | None:
+        """One whole multipart message, at most _MAX_FRAMES of it kept (the rest read and
+        dropped, so the next message starts clean); None if nothing is waiting."""
+        frames: list[bytes] = []
+        while True:
+            try:
+                frame = self.sock.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                return frames or None
+            if len(frames) < _MAX_FRAMES:
+                frames.append(frame)
+            if not self.sock.getsockopt(zmq.RCVMORE):
+                return frames
+
+    def _serve(self, frames: list[bytes]) -> None:
+        # From a REQ: [identity, b"", request]; from a DEALER without a delimiter:
+        # [identity, request]. The reply goes back with the same envelope.
+        try:
+            cut = frames.index(b"", 1) + 1
+        except ValueError:
+            cut = 1
+        envelope, body = frames[:cut], frames[cut:]
+        if len(body) != 1:
+            reply = {"ok": False, "error": f"a request is one frame, got {len(body)}"}
+        else:
+            try:
+                reply = self._answer(body[0])
+            except Exception as exc:  # a bug must not leave the REQ peer hanging
+                log.exception("control request failed", extra=kv(error=str(exc)))
+                reply = {"ok": False, "error": f"internal error: {exc}"}
+        if reply.get("ok"):
+            self.answered += 1
+        else:
+            self.refused += 1
+        payload = json.dumps(reply, default=json_default).encode()
+        try:
+            # A peer that is gone or not reading: ROUTER drops the reply, never blocks.
+            self.sock.send_multipart([*envelope, payload], flags=zmq.NOBLOCK)
+        except zmq.Again:
+            pass
 
     def _run(self) -> None:
         poller = zmq.Poller()
         poller.register(self.sock, zmq.POLLIN)
-        while not self._stop.is_set():
-            try:
-                if not poller.poll(100):
-                    continue
-                raw = self.sock.recv(zmq.NOBLOCK)
-            except zmq.Again:
-                continue
-            except zmq.ZMQError:
-                break
-            try:
-                reply = self._answer(raw)
-            except Exception as exc:  # a bug must not leave the REQ peer hanging
-                log.exception("control request failed", extra=kv(error=str(exc)))
-                reply = {"ok": False, "error": f"internal error: {exc}"}
-            try:
-                self.sock.send(json.dumps(reply, default=json_default).encode())
-            except zmq.ZMQError:
-                break
+        try:
+            while not self._stop.is_set():
+                try:
+                    if not poller.poll(100):
+                        continue
+                    frames = self._recv()
+                    if frames:
+                        self._serve(frames)
+                except zmq.ZMQError as exc:
+                    if exc.errno in (zmq.ETERM, zmq.ENOTSOCK) or self._stop.is_set():
+                        break
+                    # E.g. a peer vanishing mid-exchange: this exchange is lost, not the socket.
+                    log.warning("control request dropped", extra=kv(error=str(exc)))
+        except BaseException as exc:  # logged; the daemon's loop restarts us
+            log.exception("control thread died", extra=kv(error=repr(exc)))
+            return
         self.sock.close(linger=0)
 
     def stop(self) -> None:

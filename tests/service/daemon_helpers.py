@@ -17,12 +17,19 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def write_config(
-    path: Path, sensor="", record="", extra="", sock_dir=None, sensor_table=None, publish=""
+    path: Path,
+    sensor="",
+    record="",
+    extra="",
+    sock_dir=None,
+    sensor_table=None,
+    publish="",
+    control=None,
 ) -> tuple[str, str]:
-    """A simulated-sensor config (or `sensor_table`) with ipc endpoints in `sock_dir`;
-    returns (pub, control)."""
+    """A simulated-sensor config (or `sensor_table`) with ipc endpoints in `sock_dir` (or the
+    `control` endpoint given); returns (pub, control)."""
     sock_dir = Path(sock_dir)
-    pub, ctl = f"ipc://{sock_dir}/e.sock", f"ipc://{sock_dir}/c.sock"
+    pub, ctl = f"ipc://{sock_dir}/e.sock", control or f"ipc://{sock_dir}/c.sock"
     if sensor_table is None:
         sensor_table = f'[sensor]\ntype = "simulated"\nduration_s = 20.0\n{sensor}\n'
     path.write_text(
@@ -51,11 +58,12 @@ class DaemonProcess:
         prefix=(),
         sensor_table=None,
         publish="",
+        control=None,
     ):
         self.sock_dir = Path(tempfile.mkdtemp(prefix="oi-", dir="/tmp"))  # short ipc paths
         self.config = tmp_path / "daemon.toml"
         self.pub, self.ctl = write_config(
-            self.config, sensor, record, extra, self.sock_dir, sensor_table, publish
+            self.config, sensor, record, extra, self.sock_dir, sensor_table, publish, control
         )
         self.stderr_path = tmp_path / "daemon.stderr"
         self.stdout_path = tmp_path / "daemon.stdout"
