@@ -58,6 +58,29 @@ def _req(ctx: zmq.Context, endpoint: str) -> zmq.Socket:
     return s
 
 
+class _Reader:
+    """A subscriber that keeps every estimate, read on its own thread."""
+
+    def __init__(self, d: DaemonProcess) -> None:
+        self.sub = d.subscriber(rcvhwm=1_000_000)
+        self.recs: list[np.ndarray] = []
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._drain)
+        self.thread.start()
+
+    def _drain(self) -> None:
+        while not self.stop.is_set():
+            got = self.sub.recv(0.1)
+            if got is not None and got[0] == "estimate":
+                self.recs.append(got[1])
+
+    def close(self) -> list[np.ndarray]:
+        self.stop.set()
+        self.thread.join()
+        self.sub.close()
+        return self.recs
+
+
 def _seq_and_time_unbroken(recs: np.ndarray, period_ns: float) -> None:
     seq = recs["seq"].astype(np.int64)
     assert np.all(np.diff(seq) == 1), "the subscriber missed estimates"
@@ -71,17 +94,7 @@ def test_control_socket_survives_malformed_split_and_raw_input(tmp_path):
     with DaemonProcess(tmp_path, control=endpoint) as d:
         d.wait_ready()
         ctx = zmq.Context()
-        sub = d.subscriber(rcvhwm=1_000_000)
-        recs, stop = [], threading.Event()
-
-        def drain():
-            while not stop.is_set():
-                got = sub.recv(0.1)
-                if got is not None and got[0] == "estimate":
-                    recs.append(got[1])
-
-        reader = threading.Thread(target=drain)
-        reader.start()
+        reader = _Reader(d)
         time.sleep(0.5)
         try:
             # A two-frame request from a REQ: an error reply, and the next request is answered.
@@ -125,9 +138,7 @@ def test_control_socket_survives_malformed_split_and_raw_input(tmp_path):
             assert _ping(d.control) == {"ok": True}
             time.sleep(0.5)
         finally:
-            stop.set()
-            reader.join()
-            sub.close()
+            recs = reader.close()
             ctx.destroy(linger=0)
         st = d.status()
         code, _ = d.stop()
@@ -140,18 +151,8 @@ def test_oversized_requests_many_clients_and_slow_subscribers(tmp_path):
     with DaemonProcess(tmp_path) as d:
         d.wait_ready()
         ctx = zmq.Context()
-        fast = d.subscriber(rcvhwm=1_000_000)
+        reader = _Reader(d)
         slow = [d.subscriber(rcvhwm=1) for _ in range(5)]  # never read
-        recs, stop = [], threading.Event()
-
-        def drain():
-            while not stop.is_set():
-                got = fast.recv(0.1)
-                if got is not None and got[0] == "estimate":
-                    recs.append(got[1])
-
-        reader = threading.Thread(target=drain)
-        reader.start()
         time.sleep(0.5)
         try:
             # The client refuses to send what the daemon would drop.
@@ -184,9 +185,7 @@ def test_oversized_requests_many_clients_and_slow_subscribers(tmp_path):
             time.sleep(0.5)
             assert _ping(d.control) == {"ok": True}
         finally:
-            stop.set()
-            reader.join()
-            fast.close()
+            recs = reader.close()
             for s in slow:
                 s.close()
             ctx.destroy(linger=0)
