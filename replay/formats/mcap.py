@@ -243,13 +243,15 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
     count = 0
+    chunks = 0
+    unknown = 0  # messages on a channel the file never declared (skipped)
     with open(path, "rb") as f:
         records = StreamReader(f, emit_chunks=True).records
         while True:
             try:
                 record = next(records)
             except StopIteration:
-                return
+                break
             except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
                 if count == 0 and not channels:
                     why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
@@ -261,41 +263,63 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
                     f"{count} messages before the cut ({type(exc).__name__}: {exc})",
                     stacklevel=3,
                 )
-                return
+                break
             if isinstance(record, DataEnd):
-                return  # the summary after it repeats what was read (and may be the cut part)
+                break  # the summary after it repeats what was read (and may be the cut part)
             if isinstance(record, Schema):
                 schemas[record.id] = record.name
             elif isinstance(record, Channel):
                 channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
             elif isinstance(record, Message):
-                topic, schema = channels[record.channel_id]
+                known = channels.get(record.channel_id)
+                if known is None:
+                    unknown += 1
+                    continue
+                topic, schema = known
                 count += 1
                 if wanted is None or wanted(topic):
                     yield topic, schema, np.array([record.log_time], dtype=np.int64), [record.data]
             elif isinstance(record, Chunk):
-                buf, table = mcap_bulk.chunk_records(record)
-                ops = table[:, 0]
-                for row in table[(ops == 0x03) | (ops == 0x04)]:
-                    parsed = mcap_bulk.parse_schema_or_channel(
-                        buf, int(row[0]), int(row[1]), int(row[2])
+                chunks += 1
+                try:
+                    buf, table = mcap_bulk.chunk_records(record)
+                    for row in table[(table[:, 0] == 0x03) | (table[:, 0] == 0x04)]:
+                        parsed = mcap_bulk.parse_schema_or_channel(
+                            buf, int(row[0]), int(row[1]), int(row[2])
+                        )
+                        if parsed[0] == "schema":
+                            schemas[parsed[1]] = parsed[2]
+                        else:
+                            channels[parsed[1]] = (parsed[2], schemas.get(parsed[3], ""))
+                except (ValueError, UnicodeDecodeError) as exc:  # BadChunk, or a bad record in it
+                    # One CRC per chunk: corruption is found here, reported, and read past.
+                    warnings.warn(
+                        f"{path}: chunk {chunks} (log time {record.message_start_time / 1e9:.3f}"
+                        f" to {record.message_end_time / 1e9:.3f} s) is corrupt ({exc}); its "
+                        "messages are skipped",
+                        stacklevel=3,
                     )
-                    if parsed[0] == "schema":
-                        schemas[parsed[1]] = parsed[2]
-                    else:
-                        channels[parsed[1]] = (parsed[2], schemas.get(parsed[3], ""))
-                messages = table[ops == 0x05]
-                count += len(messages)
+                    continue
+                messages = table[table[:, 0] == 0x05]
                 ids = messages[:, 3]
                 # Mostly one channel a chunk (our writer's batches): no sort for that.
                 one = ids.size and ids[0] == ids[-1] and np.all(ids == ids[0])
                 for channel_id in ids[:1] if one else np.unique(ids):
-                    topic, schema = channels[int(channel_id)]
+                    mine = messages[:, 3] == channel_id
+                    known = channels.get(int(channel_id))
+                    if known is None:
+                        unknown += int(np.count_nonzero(mine))
+                        continue
+                    topic, schema = known
+                    count += int(np.count_nonzero(mine))
                     if wanted is None or wanted(topic):
-                        t, payloads = mcap_bulk.message_rows(
-                            buf, messages[messages[:, 3] == channel_id]
-                        )
+                        t, payloads = mcap_bulk.message_rows(buf, messages[mine])
                         yield topic, schema, t, payloads
+    if unknown:
+        warnings.warn(
+            f"{path}: {unknown} messages on channels the file never declares; skipped",
+            stacklevel=3,
+        )
 
 
 def list_topics(path: str | os.PathLike[str]) -> dict[str, str]:
@@ -445,7 +469,15 @@ def iter_mcap(
     count = 0
     for tp, _, _, payloads in _messages(path, wanted=kinds.__contains__):
         stream, typename = kinds[tp]
-        t_ns, v = decode_batch(typename, payloads, _NEEDED[stream])
+        try:
+            t_ns, v = decode_batch(typename, payloads, _NEEDED[stream])
+        except Exception as exc:  # rosbags' deserialiser on bytes that are not its type
+            warnings.warn(
+                f"{path}: {len(payloads)} {tp} messages do not decode as {typename} "
+                f"({type(exc).__name__}: {exc}); skipped",
+                stacklevel=2,
+            )
+            continue
         if stream == "imu":
             aligner.add("imu", t_ns, v["angular_velocity"], v["linear_acceleration"])
             count += t_ns.size

@@ -362,8 +362,40 @@ def _string(buf: bytes, pos: int) -> tuple[str, int]:
     return buf[pos + 4 : pos + 4 + length].decode(), pos + 4 + length
 
 
+MAX_CHUNK_BYTES = 1 << 30  # ours are ~1 MiB; a header saying more than this is corrupt
+
+
+class BadChunk(ValueError):
+    """A chunk whose bytes cannot be trusted: it does not decompress, or its CRC or size differ."""
+
+
 def chunk_records(chunk: Chunk) -> tuple[np.ndarray, np.ndarray]:
-    """The decompressed bytes of `chunk` and a table of its records (see `_walk`)."""
+    """The decompressed bytes of `chunk` and a table of its records (see `_walk`).
+
+    BadChunk if it does not decompress to `uncompressed_size` bytes whose CRC-32 is
+    `uncompressed_crc` (a CRC of 0 means the writer left it out: not checked).
+    """
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise BadChunk(f"its header says {chunk.uncompressed_size} bytes (over {MAX_CHUNK_BYTES})")
+    try:
+        data = _decompressed(chunk)
+    except BadChunk:
+        raise
+    except Exception as exc:  # zstandard.ZstdError, lz4's RuntimeError, MemoryError, ...
+        raise BadChunk(
+            f"{chunk.compression or 'uncompressed'} data does not decompress: {exc}"
+        ) from None
+    if len(data) != chunk.uncompressed_size:
+        raise BadChunk(f"{len(data)} bytes where its header says {chunk.uncompressed_size}")
+    if chunk.uncompressed_crc and crc32(data) != chunk.uncompressed_crc:
+        raise BadChunk("CRC-32 mismatch")
+    buf = np.frombuffer(data, dtype=np.uint8)
+    table = np.empty((max(1, buf.size // 9), 5), dtype=np.int64)  # rows the walk fills
+    k = _walk(buf, table)
+    return buf, table[:k]
+
+
+def _decompressed(chunk: Chunk) -> bytes:
     if chunk.compression == "zstd":
         import zstandard
 
@@ -377,11 +409,8 @@ def chunk_records(chunk: Chunk) -> tuple[np.ndarray, np.ndarray]:
     elif chunk.compression == "":
         data = chunk.data
     else:
-        raise ValueError(f"MCAP chunk compression {chunk.compression!r} is not supported")
-    buf = np.frombuffer(data, dtype=np.uint8)
-    table = np.empty((max(1, buf.size // 9), 5), dtype=np.int64)  # rows the walk fills
-    k = _walk(buf, table)
-    return buf, table[:k]
+        raise BadChunk(f"compression {chunk.compression[:20]!r} is not supported")
+    return data
 
 
 def parse_schema_or_channel(buf: np.ndarray, op: int, start: int, length: int):
