@@ -195,14 +195,21 @@ class OrientationFilter:
         missing = [k for k in ("params", "vector") if k not in state]
         if missing:
             raise ValueError(f"state is missing {missing}; save it with OrientationFilter.state")
-        vec = np.asarray(state["vector"], dtype=np.float64)
+        try:
+            vec = np.asarray(state["vector"], dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            raise ValueError("state['vector'] must be a list of numbers") from None
         old = _OLD_S_P.get(state["version"])
         if old is not None and vec.shape == (old + L.NX * L.NX,):
             # older versions lacked the slots just before the covariance: they start from zero
             vec = np.concatenate([vec[:old], np.zeros(L.S_P - old), vec[old:]])
         if vec.shape != (L.NSTATE,):
             raise ValueError(f"state['vector'] must have length {L.NSTATE}, got shape {vec.shape}")
-        self.params = make_params(dict(state["params"]))
+        if not isinstance(state["params"], dict):
+            raise ValueError("state['params'] must be a dict of filter parameters")
+        params = make_params(dict(state["params"]))
+        check_state_vector(vec, params.vector())
+        self.params = params
         self._p = self.params.vector()
         self._s = vec.copy()
 
@@ -211,6 +218,54 @@ class OrientationFilter:
         f = cls()
         f.load_state(state)
         return f
+
+
+_FLAGS_01 = {"S_INIT": "initialised", "S_HINIT": "heading initialised", "S_REST": "at rest",
+             "S_LP_INIT": "rest low-passes seeded", "S_MDIST": "field disturbed"}  # fmt: skip
+_COUNTS = ("S_NSKIP_G", "S_NSKIP_A", "S_NSKIP_M", "S_NGAP", "S_GN", "S_AN", "S_MN")
+
+
+def check_state_vector(s: np.ndarray, p: np.ndarray) -> None:
+    """Refuse a state vector (NSTATE,) that no filter run can produce, naming the slot: every
+    value finite, a unit quaternion, a symmetric positive semi-definite covariance, the gyro bias
+    within the parameters' gyro_bias_max_rad_s (`p`, the parameter vector), 0/1 flags and whole
+    non-negative counts. Slots are found by their names in `_layout`, not by offset."""
+    bad = np.flatnonzero(~np.isfinite(s))
+    if bad.size:
+        raise ValueError(
+            f"state['vector'] has {bad.size} non-finite values (first at index {bad[0]})"
+        )
+    q = s[L.S_Q : L.S_Q + 4]
+    norm = float(np.sqrt(q @ q))
+    if abs(norm - 1.0) > 1e-6:
+        raise ValueError(f"state quaternion must be a unit [w, x, y, z], got |q| = {norm:.9g}")
+    n = L.NX
+    cov = s[L.S_P : L.S_P + n * n].reshape(n, n)
+    scale = max(1.0, float(np.abs(cov).max()))
+    if np.abs(cov - cov.T).max() > 1e-9 * scale:
+        raise ValueError("state covariance must be symmetric")
+    low = float(np.linalg.eigvalsh(cov).min())
+    if low < -1e-9 * scale:
+        raise ValueError(
+            f"state covariance must be positive semi-definite, smallest eigenvalue {low:.3g}"
+        )
+    bias = float(np.abs(s[L.S_B : L.S_B + 3]).max())
+    if bias > p[L.P_BIAS_MAX] * (1 + 1e-9):
+        raise ValueError(
+            f"state gyro bias {bias:.3g} rad/s is beyond gyro_bias_max_rad_s {p[L.P_BIAS_MAX]:.3g}"
+        )
+    if np.any(s[L.S_STD : L.S_STD + 3] < 0):
+        raise ValueError("state attitude 1σ must be >= 0 rad")
+    for name, what in _FLAGS_01.items():
+        v = s[getattr(L, name)]
+        if v not in (0.0, 1.0):
+            raise ValueError(f"state flag '{what}' must be 0 or 1, got {v:g}")
+    for name in _COUNTS:
+        v = s[getattr(L, name)]
+        if v < 0 or v != np.floor(v):
+            raise ValueError(
+                f"state count {name[2:].lower()} must be a whole number >= 0, got {v:g}"
+            )
 
 
 def _initial_state() -> np.ndarray:
