@@ -77,6 +77,11 @@ def default_runtime_dir() -> Path:
     return fallback
 
 
+# Upper bounds of values that pass as numbers but fail (or exhaust memory) at start: sleep() takes
+# no 1e300 s, ZeroMQ no 2**63 high-water mark, the simulator holds its whole scenario in memory.
+LONG_S = 1e7  # s (16 weeks): any interval or time longer than this is a typo
+SIMULATED_MAX_S = 3600.0  # s of simulated scenario (it wraps round; an hour is ~0.5 GB at 1 kHz)
+MAX_CONFIG_BYTES = 1 << 20
 MAX_REQUEST_BYTES = 64 * 1024  # control requests are a few dozen bytes; the daemon drops larger
 
 
@@ -205,7 +210,9 @@ class _Section:
             )
         return f"expected a number{unit}, got {type(value).__name__} {value!r}"
 
-    def number(self, key, default, unit="", minimum=None, positive=False, optional=False):
+    def number(
+        self, key, default, unit="", minimum=None, positive=False, optional=False, maximum=None
+    ):
         if key not in self.table:
             return default
         v = self.table[key]
@@ -219,6 +226,8 @@ class _Section:
             self.fail(key, f"must be > 0{u}, got {v:g}")
         if minimum is not None and v < minimum:
             self.fail(key, f"must be >= {minimum:g}{u}, got {v:g}")
+        if maximum is not None and v > maximum:
+            self.fail(key, f"must be <= {maximum:g}{u}, got {v:g}")
         return v
 
     def integer(self, key, default, minimum=None, maximum=None):
@@ -309,11 +318,11 @@ def _faults(s: _Section) -> tuple[Fault, ...]:
             f.fail(None, "needs at_s and kind")
         out.append(
             Fault(
-                at_s=f.number("at_s", 0.0, "s", minimum=0.0),
+                at_s=f.number("at_s", 0.0, "s", minimum=0.0, maximum=LONG_S),
                 kind=f.string("kind", "", FAULT_KINDS),
                 count=f.integer("count", 10, minimum=1),
                 errno=f.integer("errno", 121, minimum=1),
-                duration_s=f.number("duration_s", 1.0, "s", positive=True),
+                duration_s=f.number("duration_s", 1.0, "s", positive=True, maximum=LONG_S),
             )
         )
     return tuple(sorted(out, key=lambda x: x.at_s))
@@ -386,10 +395,12 @@ def _sensor(source: str, table: dict, base: Path) -> tuple[SensorConfig, Any]:
         from replay.synthetic import SCENARIOS
 
         kw["scenario"] = s.string("scenario", d.scenario, tuple(SCENARIOS))
-        kw["seed"] = s.integer("seed", d.seed, minimum=0)
-        kw["duration_s"] = s.number("duration_s", d.duration_s, "s", minimum=1.0)
+        kw["seed"] = s.integer("seed", d.seed, minimum=0, maximum=2**63 - 1)
+        kw["duration_s"] = s.number(
+            "duration_s", d.duration_s, "s", minimum=1.0, maximum=SIMULATED_MAX_S
+        )
         kw["faults"] = _faults(s)
-    kw["poll_hz"] = s.number("poll_hz", d.poll_hz, "Hz", positive=True)
+    kw["poll_hz"] = s.number("poll_hz", d.poll_hz, "Hz", minimum=1.0)
     if kw["poll_hz"] > 2000:
         s.fail("poll_hz", f"must be <= 2000 Hz, got {kw['poll_hz']:g}")
     return SensorConfig(**kw), table.get("mounting")
@@ -493,9 +504,11 @@ def _publish(source: str, table: dict) -> PublishConfig:
     return PublishConfig(
         endpoint=endpoint,
         control=control,
-        send_hwm=s.integer("send_hwm", d.send_hwm, minimum=1),
+        send_hwm=s.integer("send_hwm", d.send_hwm, minimum=1, maximum=10_000_000),
         history_s=_history_s(s, d.history_s),
-        status_interval_s=s.number("status_interval_s", d.status_interval_s, "s", positive=True),
+        status_interval_s=s.number(
+            "status_interval_s", d.status_interval_s, "s", positive=True, maximum=3600.0
+        ),
         foxglove_port=s.integer("foxglove_port", d.foxglove_port, minimum=0, maximum=65535),
     )
 
@@ -510,15 +523,15 @@ def _record(source: str, table: dict, base: Path) -> RecordConfig:
         path = Path(directory).expanduser()
         if not path.is_absolute():
             path = base / path
-    flush = s.number("flush_s", d.flush_s, "s", positive=True)
+    flush = s.number("flush_s", d.flush_s, "s", positive=True, maximum=LONG_S)
     if flush > 1.0:
         s.fail("flush_s", f"must be <= 1 s (a crash may lose at most that much), got {flush:g}")
     return RecordConfig(
         dir=path,
-        rotate_mb=s.number("rotate_mb", d.rotate_mb, "MB", positive=True),
-        rotate_s=s.number("rotate_s", d.rotate_s, "s", positive=True),
+        rotate_mb=s.number("rotate_mb", d.rotate_mb, "MB", positive=True, maximum=1e7),
+        rotate_s=s.number("rotate_s", d.rotate_s, "s", positive=True, maximum=LONG_S),
         flush_s=flush,
-        queue_batches=s.integer("queue_batches", d.queue_batches, minimum=1),
+        queue_batches=s.integer("queue_batches", d.queue_batches, minimum=1, maximum=1_000_000),
     )
 
 
@@ -527,7 +540,7 @@ def _service(source: str, table: dict) -> ServiceConfig:
     d = ServiceConfig()
     s.check_keys({f.name for f in fields(ServiceConfig)})
     return ServiceConfig(
-        stall_s=s.number("stall_s", d.stall_s, "s", positive=True),
+        stall_s=s.number("stall_s", d.stall_s, "s", positive=True, maximum=3600.0),
         log_format=s.string("log_format", d.log_format, LOG_FORMATS),
         log_level=s.string("log_level", d.log_level, LOG_LEVELS),
     )
@@ -565,13 +578,18 @@ def load_config(path: str | os.PathLike[str]) -> DaemonConfig:
     """Read and validate a TOML config file; raises ConfigError naming the key."""
     p = Path(path)
     try:
-        text = p.read_bytes()
+        with open(p, "rb") as f:
+            text = f.read(MAX_CONFIG_BYTES + 1)
     except FileNotFoundError:
         raise ConfigError(f"config {p}: no such file") from None
     except OSError as exc:
         raise ConfigError(f"config {p}: cannot read it: {exc.strerror}") from None
+    if len(text) > MAX_CONFIG_BYTES:
+        raise ConfigError(f"config {p}: over {MAX_CONFIG_BYTES} bytes: not a config file")
     try:
         data = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config {p}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"config {p}: not valid TOML: nested too deeply") from None
     return parse_config(data, source=str(p), base=p.resolve().parent)
