@@ -95,6 +95,11 @@ def jl_coeffs(th):
 @njit(cache=True, inline="always")
 def tilt_quat(ax, ay, az):
     """Shortest rotation taking the body vector a to world +z (tilt only, zero heading about +z)."""
+    # Scaled by the largest component first: the squares of a 1e-200 vector underflow to 0.
+    m = max(abs(ax), abs(ay), abs(az))
+    if not m > 0.0 or m == math.inf:  # no direction (zero, NaN or infinite): level
+        return 1.0, 0.0, 0.0, 0.0
+    ax, ay, az = ax / m, ay / m, az / m
     n = math.sqrt(ax * ax + ay * ay + az * az)
     ux = ax / n
     uy = ay / n
