@@ -32,25 +32,42 @@ def iter_broad(path: str | Path, samples: int = 65536) -> Iterator[Recording]:
     except OSError as exc:
         raise ValueError(f"{path}: not a readable HDF5 file ({exc})") from exc
     with f:
-        missing = [
-            k for k in ("imu_gyr", "imu_acc", "imu_mag", "opt_quat", "movement") if k not in f
-        ]
-        if missing or "sampling_rate" not in f.attrs:
+        try:
+            yield from _chunks(f, path, samples)
+        except (KeyError, RuntimeError, OSError, TypeError, AttributeError) as exc:
+            # h5py reports a damaged object header or B-tree as KeyError / RuntimeError / OSError
             raise ValueError(
-                f"{path}: not a BROAD trial (missing {', '.join(missing) or 'sampling_rate'})"
-            )
+                f"{path}: damaged HDF5 file ({type(exc).__name__}: {str(exc)[:200]})"
+            ) from None
+
+
+def _chunks(f, path: Path, samples: int) -> Iterator[Recording]:
+    missing = [k for k in ("imu_gyr", "imu_acc", "imu_mag", "opt_quat", "movement") if k not in f]
+    if missing or "sampling_rate" not in f.attrs:
+        raise ValueError(
+            f"{path}: not a BROAD trial (missing {', '.join(missing) or 'sampling_rate'})"
+        )
+    try:
         rate = float(np.asarray(f.attrs["sampling_rate"]).item())
-        n = f["imu_gyr"].shape[0]
-        meta = {"source": str(path), "trial": path.stem, "dataset": "BROAD", "mag_unit": "uT"}
-        for start in range(0, n, samples):
-            stop = min(start + samples, n)
-            yield Recording(
-                t=np.arange(start, stop, dtype=np.float64) / rate,
-                gyr=np.asarray(f["imu_gyr"][start:stop], dtype=np.float64),
-                acc=np.asarray(f["imu_acc"][start:stop], dtype=np.float64),
-                mag=np.asarray(f["imu_mag"][start:stop], dtype=np.float64),
-                quat=np.asarray(f["opt_quat"][start:stop], dtype=np.float64),
-                movement=np.asarray(f["movement"][start:stop]).astype(bool).reshape(-1),
-                rate_hz=rate,
-                meta=meta,
-            )
+    except (TypeError, ValueError):
+        raise ValueError(f"{path}: sampling_rate must be one number (Hz)") from None
+    if not (np.isfinite(rate) and rate > 0):
+        raise ValueError(f"{path}: sampling_rate must be a finite number > 0 Hz, got {rate!r}")
+    n = f["imu_gyr"].shape[0]
+    meta = {"source": str(path), "trial": path.stem, "dataset": "BROAD", "mag_unit": "uT"}
+    for start in range(0, n, samples):
+        stop = min(start + samples, n)
+        movement = np.asarray(f["movement"][start:stop]).reshape(-1)
+        if movement.dtype != bool and not np.isin(movement, (0, 1)).all():
+            bad = movement[~np.isin(movement, (0, 1))][0]
+            raise ValueError(f"{path}: movement must be 0 or 1 (bool), got {bad!r}")
+        yield Recording(
+            t=np.arange(start, stop, dtype=np.float64) / rate,
+            gyr=np.asarray(f["imu_gyr"][start:stop], dtype=np.float64),
+            acc=np.asarray(f["imu_acc"][start:stop], dtype=np.float64),
+            mag=np.asarray(f["imu_mag"][start:stop], dtype=np.float64),
+            quat=np.asarray(f["opt_quat"][start:stop], dtype=np.float64),
+            movement=movement.astype(bool),
+            rate_hz=rate,
+            meta=meta,
+        )

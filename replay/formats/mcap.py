@@ -252,7 +252,15 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
                 record = next(records)
             except StopIteration:
                 break
-            except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
+            except (
+                McapError,
+                EOFError,
+                ValueError,
+                OSError,
+                struct.error,
+                OverflowError,
+                MemoryError,
+            ) as exc:  # a record whose length field is damaged: the stream cannot go on
                 if count == 0 and not channels:
                     why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
                     raise ValueError(

@@ -99,22 +99,54 @@ def iter_bag(
             else:
                 aligner.add("mag", t_ns, v["magnetic_field"] * UT_PER_T)
 
-        for conn, datas in _rows(reader, wanted):
-            name = conn.topic
-            batch[name].append((conn, datas))
-            waiting[name] += len(datas)
-            count += len(datas) if name == imu_topic else 0
-            if waiting[name] >= _BATCH:
-                drain(name)
-                yield from aligner.chunks()
+        try:
+            for conn, datas in _rows(reader, wanted):
+                name = conn.topic
+                batch[name].append((conn, datas))
+                waiting[name] += len(datas)
+                count += len(datas) if name == imu_topic else 0
+                if waiting[name] >= _BATCH:
+                    drain(name)
+                    yield from aligner.chunks()
+        except Exception as exc:  # rosbags' ReaderError, AssertionError, SerdeError, sqlite3's
+            # DatabaseError, OverflowError on a corrupt length: the bag is damaged from here on.
+            why = f"{type(exc).__name__}: {str(exc)[:200]}"
+            if count == 0:
+                raise ValueError(f"{where}: not a readable ROS bag ({why})") from None
+            warnings.warn(
+                f"{where}: the bag is damaged after {count} {imu_topic} messages ({why}); "
+                "read what came before",
+                stacklevel=2,
+            )
+            batch = {name: [] for name in streams}  # a batch may hold the damaged message
         if count == 0:
             raise ValueError(f"{where}: topic {imu_topic} has no messages")
         for name in streams:
             if batch[name]:
-                drain(name)
+                try:
+                    drain(name)
+                except Exception as exc:  # bytes that are not the message type they claim
+                    warnings.warn(
+                        f"{where}: the last {name} messages do not decode "
+                        f"({type(exc).__name__}: {str(exc)[:200]}); skipped",
+                        stacklevel=2,
+                    )
+        _check_counts(where, wanted, imu_topic, count)
         yield from aligner.chunks(final=True)
     finally:
         reader.close()
+
+
+def _check_counts(where: Path, wanted: list, topic: str, count: int) -> None:
+    """Warn when fewer `topic` messages were read than the bag's own index or metadata lists
+    (rosbags stops quietly at a damaged region of MCAP storage)."""
+    listed = sum(int(getattr(c, "msgcount", 0) or 0) for c in wanted if c.topic == topic)
+    if listed > count:
+        warnings.warn(
+            f"{where}: read {count} of the {listed} {topic} messages the bag lists; "
+            f"{listed - count} missing (damaged storage)",
+            stacklevel=3,
+        )
 
 
 def _rows(reader, wanted: list) -> Iterator[tuple[object, list]]:
