@@ -31,36 +31,23 @@ def _rec():
     return synthetic.generate("slow-rotation", seed=4, duration_s=2.0, rate_hz=100)
 
 
+def sample_calibration():
+    """A calibration with every part set (mag and a sigma), as `orient calibrate` writes one."""
+    from estimator.calibration.models import Calibration
+
+    return Calibration(
+        sensor_id="imu-7",
+        gyro_bias_rad_s=np.array([0.01, -0.02, 0.003]),
+        mag_hard_iron_ut=np.array([12.0, -3.0, 40.0]),
+        mag_soft_iron=np.array([[1.05, 0.01, 0.0], [0.01, 0.97, 0.02], [0.0, 0.02, 1.01]]),
+        sigma={"gyro_bias_rad_s": np.array([1e-4, 1e-4, 2e-4])},
+    )
+
+
 def _ros_messages(store, rec, ros1=False):
-    T = store.types
-    t_ns = 1_700_000_000_000_000_000 + np.rint(rec.t * 1e9).astype(np.int64)
-    vec = T["geometry_msgs/msg/Vector3"]
-    out = []
-    for k in range(len(rec)):
-        ns = int(t_ns[k])
-        stamp = T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
-        hdr = (
-            T["std_msgs/msg/Header"](seq=k, stamp=stamp, frame_id="imu")
-            if ros1
-            else T["std_msgs/msg/Header"](stamp=stamp, frame_id="imu")
-        )
-        imu = T["sensor_msgs/msg/Imu"](
-            header=hdr,
-            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
-            orientation_covariance=np.array([-1.0] + [0.0] * 8),
-            angular_velocity=vec(x=rec.gyr[k, 0], y=rec.gyr[k, 1], z=rec.gyr[k, 2]),
-            angular_velocity_covariance=np.zeros(9),
-            linear_acceleration=vec(x=rec.acc[k, 0], y=rec.acc[k, 1], z=rec.acc[k, 2]),
-            linear_acceleration_covariance=np.zeros(9),
-        )
-        m = rec.mag[k] * 1e-6
-        mag = T["sensor_msgs/msg/MagneticField"](
-            header=hdr,
-            magnetic_field=vec(x=m[0], y=m[1], z=m[2]),
-            magnetic_field_covariance=np.zeros(9),
-        )
-        out.append((ns, imu, mag))
-    return out
+    from tests.replay.test_formats import ros_messages
+
+    return ros_messages(store, rec, frame="imu", ros1=ros1)[1]
 
 
 def build(fmt: str, folder: Path) -> tuple[Path, Path]:
@@ -158,17 +145,10 @@ def build(fmt: str, folder: Path) -> tuple[Path, Path]:
         )
         return path, path
     if fmt == "calibration":
-        from estimator.calibration.models import Calibration
         from replay.calibration_file import save_calibration
 
         path = folder / "cal.toml"
-        cal = Calibration(
-            sensor_id="imu-7",
-            gyro_bias_rad_s=np.array([0.01, -0.02, 0.003]),
-            mag_hard_iron_ut=np.array([12.0, -3.0, 40.0]),
-            mag_soft_iron=np.array([[1.05, 0.01, 0.0], [0.01, 0.97, 0.02], [0.0, 0.02, 1.01]]),
-            sigma={"gyro_bias_rad_s": np.array([1e-4, 1e-4, 2e-4])},
-        )
+        cal = sample_calibration()
         save_calibration(path, cal)
         return path, path
     if fmt == "state":

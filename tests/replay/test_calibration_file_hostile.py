@@ -4,22 +4,15 @@ parser. The base file is written by `save_calibration` and loads; each case chan
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from estimator.calibration.models import Calibration
 from replay.calibration_file import load_calibration, save_calibration
+from tests.fuzz.seeds import sample_calibration
 
 
 @pytest.fixture
 def base(tmp_path):
-    cal = Calibration(
-        sensor_id="imu-7",
-        gyro_bias_rad_s=np.array([0.01, -0.02, 0.003]),
-        mag_hard_iron_ut=np.array([12.0, -3.0, 40.0]),
-        mag_soft_iron=np.array([[1.05, 0.01, 0.0], [0.01, 0.97, 0.02], [0.0, 0.02, 1.01]]),
-        sigma={"gyro_bias_rad_s": np.array([1e-4, 1e-4, 2e-4])},
-    )
+    cal = sample_calibration()
     path = tmp_path / "cal.toml"
     save_calibration(path, cal)
     assert load_calibration(path).sensor_id == "imu-7"
