@@ -49,6 +49,15 @@ def iter_bag(
     samples: int = 65536,
 ) -> Iterator[Recording]:
     """The bag in Recording chunks of about `samples`; messages are decoded a batch at a time."""
+    given = 0
+    for part in _iter_bag(path, topic, mag_topic, samples):
+        given += len(part)
+        yield part
+    if given == 0:  # messages there, but none made a sample (damaged stamps or fields)
+        raise ValueError(f"{bag_path(path)}: no IMU sample could be read from the bag")
+
+
+def _iter_bag(path, topic, mag_topic, samples) -> Iterator[Recording]:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -57,18 +66,18 @@ def iter_bag(
         reader = AnyReader([where], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
     except Exception as exc:  # rosbags raises its own error types for corrupt bags
-        storage = sorted(where.glob("*.mcap")) if where.is_dir() else []
-        if len(storage) == 1:
+        storage = _mcap_storage(where)
+        if storage is not None:
             # A ROS 2 bag in MCAP storage cut off (a recorder killed): rosbags needs the footer,
             # the MCAP reader reads up to the last complete chunk and says how far it got.
             from replay.formats.mcap import iter_mcap
 
             warnings.warn(
                 f"{where}: rosbags cannot open the bag ({exc}); reading its MCAP storage "
-                f"{storage[0].name} directly",
+                f"{storage.name} directly",
                 stacklevel=2,
             )
-            yield from iter_mcap(storage[0], topic=topic, mag_topic=mag_topic, samples=samples)
+            yield from iter_mcap(storage, topic=topic, mag_topic=mag_topic, samples=samples)
             return
         hint = ""
         if where.suffix == ".bag" and "index" in str(exc).lower():
@@ -111,6 +120,24 @@ def iter_bag(
         except Exception as exc:  # rosbags' ReaderError, AssertionError, SerdeError, sqlite3's
             # DatabaseError, OverflowError on a corrupt length: the bag is damaged from here on.
             why = f"{type(exc).__name__}: {str(exc)[:200]}"
+            storage = _mcap_storage(where)
+            if count == 0 and storage is not None:
+                # Nothing given out yet: our MCAP reader checks each chunk's CRC and reads on
+                # past a damaged one, where rosbags stops.
+                from replay.formats.mcap import iter_mcap
+
+                warnings.warn(
+                    f"{where}: rosbags stops at a damaged part ({why}); reading its MCAP "
+                    f"storage {storage.name} directly",
+                    stacklevel=2,
+                )
+                for part in iter_mcap(
+                    storage, topic=imu_topic, mag_topic=mag_name, samples=samples
+                ):
+                    count += len(part)
+                    yield part
+                _check_counts(where, wanted, imu_topic, count)
+                return
             if count == 0:
                 raise ValueError(f"{where}: not a readable ROS bag ({why})") from None
             warnings.warn(
@@ -135,6 +162,12 @@ def iter_bag(
         yield from aligner.chunks(final=True)
     finally:
         reader.close()
+
+
+def _mcap_storage(where: Path) -> Path | None:
+    """The one MCAP storage file of a ROS 2 bag folder, or None."""
+    storage = sorted(where.glob("*.mcap")) if where.is_dir() else []
+    return storage[0] if len(storage) == 1 else None
 
 
 def _check_counts(where: Path, wanted: list, topic: str, count: int) -> None:
