@@ -15,6 +15,7 @@ import numpy as np
 
 from estimator import rotation
 
+_MAX_STEPS = 10_000  # shifts tried each side: the misfit is evaluated at every one
 _MAX_RATE_RAD_S = 35.0  # reference rates beyond this (2000 °/s) are marker swaps, not motion
 
 
@@ -85,7 +86,13 @@ def fit_gyro_delay(
         raise ValueError(f"max_delay_s must be > 0 s, got {max_delay_s!r}")
     tm, rate = _reference_rate(t, q_ref, movement)
     dt = float(np.median(np.diff(t)))
-    steps = int(np.ceil(max_delay_s / dt))
+    ratio = max_delay_s / dt
+    if not ratio <= _MAX_STEPS:  # also inf/NaN: a 1e300 range or timestamps 1e-300 s apart
+        raise ValueError(
+            f"max_delay_s {max_delay_s:g} s is {ratio:g} sample intervals of {dt:g} s; the search "
+            f"takes at most {_MAX_STEPS} (are the timestamps in seconds?)"
+        )
+    steps = int(np.ceil(ratio))
     reach = (steps + 1) * dt  # the largest shift tried (the coarse grid, then ±1 sample)
     # skipped (non-finite) gyro samples are left out: the gyro is interpolated over the others
     good = np.all(np.isfinite(gyr), axis=1)

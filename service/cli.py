@@ -162,6 +162,8 @@ def _run_replay(args) -> int:
     from replay import batch, runner
 
     paths = batch.expand(args.logs)
+    if not paths:  # an empty folder, or a folder named like a log (x.csv/)
+        raise ValueError(f"{', '.join(args.logs)}: a folder with no log in it to replay")
     for what in ("output", "plot"):  # a folder that is not there fails now, not after the replay
         target = getattr(args, what)
         if (
