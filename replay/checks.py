@@ -2,7 +2,7 @@
 
 `check(rec, source)` raises ValueError naming the file, the sample index and the problem for
 timestamps that repeat or go back, and for detectable unit mistakes (accelerometer in g or mg,
-gyroscope in °/s); it returns warnings for what the filter survives (non-finite samples).
+gyroscope in °/s, timestamps in ms, µs or ns); it returns warnings for what the filter survives (non-finite samples).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ def check(
     """
     where = source or rec.meta.get("source", "recording")
     _check_time(rec.t, where, first_sample, previous_t)
+    _check_time_unit(rec.t, where)
     notes = []
     finite = {}
     for name in ("gyr", "acc", "mag"):
@@ -62,6 +63,25 @@ def _check_time(t: np.ndarray, where: str, first_sample: int, previous_t: float 
             f"({float(t[k - 1])!r} s at "
             f"sample {k - 1 + first_sample}); timestamps must increase strictly"
         )
+
+
+# Median sample spacing (in the file's "seconds") -> the unit the timestamps are likely in. No
+# IMU samples slower than 1 Hz; milliseconds, microseconds or nanoseconds taken for seconds make
+# a 1-1000 Hz log's spacing 1-1000 times, 1e3-1e6 times or 1e6-1e9 times too long.
+_TIME_UNITS = ((1e6, "nanoseconds", 1e9), (1e3, "microseconds", 1e6), (1.0, "milliseconds", 1e3))
+
+
+def _check_time_unit(t: np.ndarray, where: str) -> None:
+    if t.size < 3:
+        return
+    spacing = float(np.median(np.diff(t)))
+    for low, unit, factor in _TIME_UNITS:
+        if spacing >= low:
+            raise ValueError(
+                f"{where}: timestamps look like {unit} (median spacing {spacing:g}, which as "
+                f"seconds is {1 / spacing:.3g} Hz, slower than any IMU); t must be in seconds "
+                f"(divide by {factor:g})"
+            )
 
 
 def _check_acc_units(acc_norm: np.ndarray, where: str, duration_s: float) -> None:
