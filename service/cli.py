@@ -418,12 +418,49 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Optional parts: the top-level module -> the extra that installs it (pyproject.toml).
+_EXTRAS = {
+    "matplotlib": "plot",
+    "jax": "calibration",
+    "jaxlib": "calibration",
+    "optimistix": "calibration",
+    "equinox": "calibration",
+    "emcee": "calibration",
+    "foxglove": "foxglove",
+    "dask": "dask",
+    "distributed": "dask",
+}
+
+
+def _stop_quietly_while_starting() -> None:
+    """Until the daemon installs its own handler (after its imports, ~1 s): a SIGTERM then is a
+    stop asked for before anything started, so exit 0, not killed by the signal."""
+    import signal
+
+    def stop(signum, frame):
+        raise SystemExit(0)
+
+    signal.signal(signal.SIGTERM, stop)
+
+
 def main(argv: list[str] | None = None) -> int:
+    if (sys.argv[1:] if argv is None else argv)[:1] == ["daemon"]:
+        _stop_quietly_while_starting()
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
     except (ValueError, OSError) as exc:
         print(f"orient {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:
+        extra = _EXTRAS.get((exc.name or "").partition(".")[0])
+        if extra is None:
+            raise
+        print(
+            f"orient {args.command}: error: this needs {exc.name}, which is in the optional "
+            f"'{extra}' part: pip install 'orient-imu[{extra}]'",
+            file=sys.stderr,
+        )
         return 2
     except Exception as exc:
         import zmq  # an endpoint string ZeroMQ refuses (listen/status --endpoint) is the user's
