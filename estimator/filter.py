@@ -207,7 +207,10 @@ class OrientationFilter:
             raise ValueError(f"state['vector'] must have length {L.NSTATE}, got shape {vec.shape}")
         if not isinstance(state["params"], dict):
             raise ValueError("state['params'] must be a dict of filter parameters")
-        params = make_params(dict(state["params"]))
+        try:
+            params = make_params(dict(state["params"]))
+        except TypeError as exc:  # an unknown parameter name
+            raise ValueError(f"state['params']: {exc}") from None
         check_state_vector(vec, params.vector())
         self.params = params
         self._p = self.params.vector()

@@ -315,8 +315,10 @@ def _bad_cell(
     for cell, line in zip(cells, lines, strict=True):
         try:
             parse(cell)
-        except (ValueError, OverflowError):
+        except (ValueError, OverflowError, KeyError):
             shown = cell if cell.strip() else "(empty)"
+            if len(shown) > 40:  # a cell of 100 kB of zeros is not shown whole
+                shown = f"{shown[:40]}... ({len(cell)} characters)"
             return ValueError(f"{path}, line {line}, column {column}: {shown!r} is not {expected}")
     return ValueError(f"{path}, column {column}: a cell is not {expected}")
 

@@ -331,14 +331,32 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
 
 
 def list_topics(path: str | os.PathLike[str]) -> dict[str, str]:
-    """Topic -> message type of every channel in the file."""
+    """Topic -> message type of every channel in the file (from its summary; ValueError if the
+    summary's CRC does not match)."""
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
+        if summary is not None:
+            _check_summary_crc(f, path)
     if summary is None:
         return {}
     return {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+
+
+def _check_summary_crc(f, path) -> None:
+    """The footer's summary_crc covers the summary section and the footer up to the CRC itself
+    (0: the writer left it out). `mcap`'s get_summary does not check it."""
+    f.seek(-(8 + 4 + 8 + 8 + 9), os.SEEK_END)  # footer record, then the 8-byte magic
+    footer = f.read(9 + 8 + 8 + 4)
+    start = int.from_bytes(footer[9:17], "little")
+    crc = int.from_bytes(footer[25:29], "little")
+    if crc == 0 or start == 0:
+        return
+    end = f.seek(0, os.SEEK_END) - 8 - 4
+    f.seek(start)
+    if mcap_bulk.crc32(f.read(end - start)) != crc:
+        raise ValueError(f"{path}: the MCAP summary section fails its CRC")
 
 
 def decode_batch(
@@ -450,7 +468,9 @@ def iter_mcap(
         raise FileNotFoundError(f"{path}: no such file")
     try:
         topics = list_topics(path)
-    except Exception:  # no summary (cut-off file): discover topics while streaming
+    except Exception as exc:  # no summary (cut-off file): discover topics while streaming
+        if "CRC" in str(exc):
+            warnings.warn(f"{exc}; the topics are taken from the data instead", stacklevel=2)
         topics = {}
     if not topics:
         with warnings.catch_warnings(record=True) as cut:

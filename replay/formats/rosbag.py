@@ -73,7 +73,7 @@ def _iter_bag(path, topic, mag_topic, samples) -> Iterator[Recording]:
             from replay.formats.mcap import iter_mcap
 
             warnings.warn(
-                f"{where}: rosbags cannot open the bag ({exc}); reading its MCAP storage "
+                f"{where}: rosbags cannot open the bag ({_one_line(exc)}); reading its MCAP storage "
                 f"{storage.name} directly",
                 stacklevel=2,
             )
@@ -83,7 +83,7 @@ def _iter_bag(path, topic, mag_topic, samples) -> Iterator[Recording]:
         if where.suffix == ".bag" and "index" in str(exc).lower():
             hint = "; a ROS 1 bag cut off mid-write needs `rosbag reindex` before it can be read"
         raise ValueError(
-            f"{where}: not a readable ROS bag ({type(exc).__name__}: {exc}){hint}"
+            f"{where}: not a readable ROS bag ({type(exc).__name__}: {_one_line(exc)}){hint}"
         ) from exc
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
@@ -119,7 +119,7 @@ def _iter_bag(path, topic, mag_topic, samples) -> Iterator[Recording]:
                     yield from aligner.chunks()
         except Exception as exc:  # rosbags' ReaderError, AssertionError, SerdeError, sqlite3's
             # DatabaseError, OverflowError on a corrupt length: the bag is damaged from here on.
-            why = f"{type(exc).__name__}: {str(exc)[:200]}"
+            why = f"{type(exc).__name__}: {_one_line(exc)}"
             storage = _mcap_storage(where)
             if count == 0 and storage is not None:
                 # Nothing given out yet: our MCAP reader checks each chunk's CRC and reads on
@@ -162,6 +162,13 @@ def _iter_bag(path, topic, mag_topic, samples) -> Iterator[Recording]:
         yield from aligner.chunks(final=True)
     finally:
         reader.close()
+
+
+def _one_line(exc: BaseException) -> str:
+    """A library's message on one line and at most 200 characters (rosbags quotes whole
+    message definitions, newlines and all)."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 200 else text[:200] + "..."
 
 
 def _mcap_storage(where: Path) -> Path | None:

@@ -75,8 +75,8 @@ def classify(fmt: str, path: Path, clean) -> tuple[str, str]:
             return "crash", f"multi-line or empty error: {text[:300]!r}"
         return "refused", text[:200]
     except Exception as exc:
-        tb = "".join(traceback.format_exception(exc)[-3:])
-        return "crash", f"{type(exc).__name__}: {str(exc)[:200]}\n{tb}"
+        tb = "".join(line[:300] for line in traceback.format_exception(exc)[-3:-1])
+        return "crash", f"{type(exc).__name__}: {str(exc)[:200]!r}\n{tb}"
     notes = [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
     if notes:
         return "noted", notes[0][:200]

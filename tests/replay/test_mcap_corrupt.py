@@ -128,3 +128,15 @@ def test_chunk_records_refuses_a_size_or_crc_that_does_not_match():
         mcap_bulk.chunk_records(
             Chunk(uncompressed_size=len(body) + 1, uncompressed_crc=crc, **good)
         )
+
+
+def test_a_damaged_summary_is_noted_and_the_topics_come_from_the_data(tmp_path):
+    _write(tmp_path / "clean.mcap")
+    data = bytearray((tmp_path / "clean.mcap").read_bytes())
+    at = data.rfind(b"/imu/mag")  # the summary's copy of the channel (after the data)
+    data[at : at + 8] = bytes(8)  # the magnetometer's topic gone from the summary
+    (tmp_path / "bad.mcap").write_bytes(data)
+    clean, _ = _read(tmp_path / "clean.mcap")
+    got, notes = _read(tmp_path / "bad.mcap")
+    assert any("summary section fails its CRC" in n for n in notes), notes
+    np.testing.assert_array_equal(got.mag, clean.mag)  # not silently read without it
