@@ -16,7 +16,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from replay.formats.textlines import CompleteLines
+from replay.formats.textlines import CompleteLines, check_text_file
 from replay.recording import Recording
 
 SUFFIXES = (".blf", ".asc", ".trc", ".log")
@@ -82,6 +82,7 @@ def _open_reader(path: str):
     }.get(os.path.splitext(path)[1].lower())
     if text is None:
         return can.LogReader(path), None
+    check_text_file(path, "CAN text")
     lines = CompleteLines(open(path, encoding="utf-8", errors="replace"))
     try:
         return text(lines), lines

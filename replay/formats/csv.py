@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from replay.formats import numtext
+from replay.formats.textlines import check_text_file
 from replay.recording import Recording
 
 __all__ = [
@@ -493,23 +494,32 @@ def _text_only(fn):
             f"{os.fspath(path)}: not a text CSV file ({exc.reason} at byte {exc.start})"
         )
 
+    def too_long(path, exc):  # csv's field_size_limit (131,072 characters)
+        return ValueError(f"{os.fspath(path)}: not a CSV recording ({exc})")
+
     if inspect.isgeneratorfunction(fn):
 
         @functools.wraps(fn)
         def gen(path, *args, **kwargs):
+            check_text_file(path, "CSV")
             try:
                 yield from fn(path, *args, **kwargs)
             except UnicodeDecodeError as exc:
                 raise refuse(path, exc) from None
+            except csv.Error as exc:
+                raise too_long(path, exc) from None
 
         return gen
 
     @functools.wraps(fn)
     def call(path, *args, **kwargs):
+        check_text_file(path, "CSV")
         try:
             return fn(path, *args, **kwargs)
         except UnicodeDecodeError as exc:
             raise refuse(path, exc) from None
+        except csv.Error as exc:
+            raise too_long(path, exc) from None
 
     return call
 

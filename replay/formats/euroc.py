@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from replay.formats.textlines import CompleteLines
+from replay.formats.textlines import CompleteLines, check_text_file
 from replay.recording import Recording
 
 HEADER_START = "#timestamp"
@@ -133,6 +133,8 @@ def iter_euroc(path: str | os.PathLike[str], samples: int = 65536) -> Iterator[R
     """The log in chunks of up to `samples` rows (the truth file is read whole: it is small)."""
     imu = _imu_csv(Path(path))
     truth = imu.parent.parent / "state_groundtruth_estimate0" / "data.csv"
+    for text in (imu, truth) if truth.is_file() else (imu,):
+        check_text_file(text, "EuRoC CSV")
     gt_t, gt = _table(truth, TRUTH_COLUMNS) if truth.is_file() else (None, None)
     t0 = None
     rows = 0
