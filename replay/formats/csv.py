@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from replay.formats import numtext
+from replay.formats.textlines import check_text_file
 from replay.recording import Recording
 
 __all__ = [
@@ -315,8 +316,10 @@ def _bad_cell(
     for cell, line in zip(cells, lines, strict=True):
         try:
             parse(cell)
-        except (ValueError, OverflowError):
+        except (ValueError, OverflowError, KeyError):
             shown = cell if cell.strip() else "(empty)"
+            if len(shown) > 40:  # a cell of 100 kB of zeros is not shown whole
+                shown = f"{shown[:40]}... ({len(cell)} characters)"
             return ValueError(f"{path}, line {line}, column {column}: {shown!r} is not {expected}")
     return ValueError(f"{path}, column {column}: a cell is not {expected}")
 
@@ -491,23 +494,32 @@ def _text_only(fn):
             f"{os.fspath(path)}: not a text CSV file ({exc.reason} at byte {exc.start})"
         )
 
+    def too_long(path, exc):  # csv's field_size_limit (131,072 characters)
+        return ValueError(f"{os.fspath(path)}: not a CSV recording ({exc})")
+
     if inspect.isgeneratorfunction(fn):
 
         @functools.wraps(fn)
         def gen(path, *args, **kwargs):
+            check_text_file(path, "CSV")
             try:
                 yield from fn(path, *args, **kwargs)
             except UnicodeDecodeError as exc:
                 raise refuse(path, exc) from None
+            except csv.Error as exc:
+                raise too_long(path, exc) from None
 
         return gen
 
     @functools.wraps(fn)
     def call(path, *args, **kwargs):
+        check_text_file(path, "CSV")
         try:
             return fn(path, *args, **kwargs)
         except UnicodeDecodeError as exc:
             raise refuse(path, exc) from None
+        except csv.Error as exc:
+            raise too_long(path, exc) from None
 
     return call
 

@@ -372,14 +372,24 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
     count = 0
+    chunks = 0
+    unknown = 0  # messages on a channel the file never declared (skipped)
     with open(path, "rb") as f:
         records = StreamReader(f, emit_chunks=True).records
         while True:
             try:
                 record = next(records)
             except StopIteration:
-                return
-            except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
+                break
+            except (
+                McapError,
+                EOFError,
+                ValueError,
+                OSError,
+                struct.error,
+                OverflowError,
+                MemoryError,
+            ) as exc:  # a record whose length field is damaged: the stream cannot go on
                 if count == 0 and not channels:
                     why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
                     raise ValueError(
@@ -390,52 +400,92 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
                     f"{count} messages before the cut ({type(exc).__name__}: {exc})",
                     stacklevel=3,
                 )
-                return
+                break
             if isinstance(record, DataEnd):
-                return  # the summary after it repeats what was read (and may be the cut part)
+                break  # the summary after it repeats what was read (and may be the cut part)
             if isinstance(record, Schema):
                 schemas[record.id] = record.name
             elif isinstance(record, Channel):
                 channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
             elif isinstance(record, Message):
-                topic, schema = channels[record.channel_id]
+                known = channels.get(record.channel_id)
+                if known is None:
+                    unknown += 1
+                    continue
+                topic, schema = known
                 count += 1
                 if wanted is None or wanted(topic):
                     yield topic, schema, np.array([record.log_time], dtype=np.int64), [record.data]
             elif isinstance(record, Chunk):
-                buf, table = mcap_bulk.chunk_records(record)
-                ops = table[:, 0]
-                for row in table[(ops == 0x03) | (ops == 0x04)]:
-                    parsed = mcap_bulk.parse_schema_or_channel(
-                        buf, int(row[0]), int(row[1]), int(row[2])
+                chunks += 1
+                try:
+                    buf, table = mcap_bulk.chunk_records(record)
+                    for row in table[(table[:, 0] == 0x03) | (table[:, 0] == 0x04)]:
+                        parsed = mcap_bulk.parse_schema_or_channel(
+                            buf, int(row[0]), int(row[1]), int(row[2])
+                        )
+                        if parsed[0] == "schema":
+                            schemas[parsed[1]] = parsed[2]
+                        else:
+                            channels[parsed[1]] = (parsed[2], schemas.get(parsed[3], ""))
+                except (ValueError, UnicodeDecodeError) as exc:  # BadChunk, or a bad record in it
+                    # One CRC per chunk: corruption is found here, reported, and read past.
+                    warnings.warn(
+                        f"{path}: chunk {chunks} (log time {record.message_start_time / 1e9:.3f}"
+                        f" to {record.message_end_time / 1e9:.3f} s) is corrupt ({exc}); its "
+                        "messages are skipped",
+                        stacklevel=3,
                     )
-                    if parsed[0] == "schema":
-                        schemas[parsed[1]] = parsed[2]
-                    else:
-                        channels[parsed[1]] = (parsed[2], schemas.get(parsed[3], ""))
-                messages = table[ops == 0x05]
-                count += len(messages)
+                    continue
+                messages = table[table[:, 0] == 0x05]
                 ids = messages[:, 3]
                 # Mostly one channel a chunk (our writer's batches): no sort for that.
                 one = ids.size and ids[0] == ids[-1] and np.all(ids == ids[0])
                 for channel_id in ids[:1] if one else np.unique(ids):
-                    topic, schema = channels[int(channel_id)]
+                    mine = messages[:, 3] == channel_id
+                    known = channels.get(int(channel_id))
+                    if known is None:
+                        unknown += int(np.count_nonzero(mine))
+                        continue
+                    topic, schema = known
+                    count += int(np.count_nonzero(mine))
                     if wanted is None or wanted(topic):
-                        t, payloads = mcap_bulk.message_rows(
-                            buf, messages[messages[:, 3] == channel_id]
-                        )
+                        t, payloads = mcap_bulk.message_rows(buf, messages[mine])
                         yield topic, schema, t, payloads
+    if unknown:
+        warnings.warn(
+            f"{path}: {unknown} messages on channels the file never declares; skipped",
+            stacklevel=3,
+        )
 
 
 def list_topics(path: str | os.PathLike[str]) -> dict[str, str]:
-    """Topic -> message type of every channel in the file."""
+    """Topic -> message type of every channel in the file (from its summary; ValueError if the
+    summary's CRC does not match)."""
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
+        if summary is not None:
+            _check_summary_crc(f, path)
     if summary is None:
         return {}
     return {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+
+
+def _check_summary_crc(f, path) -> None:
+    """The footer's summary_crc covers the summary section and the footer up to the CRC itself
+    (0: the writer left it out). `mcap`'s get_summary does not check it."""
+    f.seek(-(8 + 4 + 8 + 8 + 9), os.SEEK_END)  # footer record, then the 8-byte magic
+    footer = f.read(9 + 8 + 8 + 4)
+    start = int.from_bytes(footer[9:17], "little")
+    crc = int.from_bytes(footer[25:29], "little")
+    if crc == 0 or start == 0:
+        return
+    end = f.seek(0, os.SEEK_END) - 8 - 4
+    f.seek(start)
+    if mcap_bulk.crc32(f.read(end - start)) != crc:
+        raise ValueError(f"{path}: the MCAP summary section fails its CRC")
 
 
 def decode_batch(
@@ -547,7 +597,9 @@ def iter_mcap(
         raise FileNotFoundError(f"{path}: no such file")
     try:
         topics = list_topics(path)
-    except Exception:  # no summary (cut-off file): discover topics while streaming
+    except Exception as exc:  # no summary (cut-off file): discover topics while streaming
+        if "CRC" in str(exc):
+            warnings.warn(f"{exc}; the topics are taken from the data instead", stacklevel=2)
         topics = {}
     if not topics:
         with warnings.catch_warnings(record=True) as cut:
@@ -574,7 +626,15 @@ def iter_mcap(
     count = 0
     for tp, _, _, payloads in _messages(path, wanted=kinds.__contains__):
         stream, typename = kinds[tp]
-        t_ns, v = decode_batch(typename, payloads, _NEEDED[stream])
+        try:
+            t_ns, v = decode_batch(typename, payloads, _NEEDED[stream])
+        except Exception as exc:  # rosbags' deserialiser on bytes that are not its type
+            warnings.warn(
+                f"{path}: {len(payloads)} {tp} messages do not decode as {typename} "
+                f"({type(exc).__name__}: {exc}); skipped",
+                stacklevel=2,
+            )
+            continue
         if stream == "imu":
             aligner.add("imu", t_ns, v["angular_velocity"], v["linear_acceleration"])
             count += t_ns.size

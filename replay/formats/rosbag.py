@@ -49,6 +49,15 @@ def iter_bag(
     samples: int = 65536,
 ) -> Iterator[Recording]:
     """The bag in Recording chunks of about `samples`; messages are decoded a batch at a time."""
+    given = 0
+    for part in _iter_bag(path, topic, mag_topic, samples):
+        given += len(part)
+        yield part
+    if given == 0:  # messages there, but none made a sample (damaged stamps or fields)
+        raise ValueError(f"{bag_path(path)}: no IMU sample could be read from the bag")
+
+
+def _iter_bag(path, topic, mag_topic, samples) -> Iterator[Recording]:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -57,24 +66,24 @@ def iter_bag(
         reader = AnyReader([where], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
     except Exception as exc:  # rosbags raises its own error types for corrupt bags
-        storage = sorted(where.glob("*.mcap")) if where.is_dir() else []
-        if len(storage) == 1:
+        storage = _mcap_storage(where)
+        if storage is not None:
             # A ROS 2 bag in MCAP storage cut off (a recorder killed): rosbags needs the footer,
             # the MCAP reader reads up to the last complete chunk and says how far it got.
             from replay.formats.mcap import iter_mcap
 
             warnings.warn(
-                f"{where}: rosbags cannot open the bag ({exc}); reading its MCAP storage "
-                f"{storage[0].name} directly",
+                f"{where}: rosbags cannot open the bag ({_one_line(exc)}); reading its MCAP storage "
+                f"{storage.name} directly",
                 stacklevel=2,
             )
-            yield from iter_mcap(storage[0], topic=topic, mag_topic=mag_topic, samples=samples)
+            yield from iter_mcap(storage, topic=topic, mag_topic=mag_topic, samples=samples)
             return
         hint = ""
         if where.suffix == ".bag" and "index" in str(exc).lower():
             hint = "; a ROS 1 bag cut off mid-write needs `rosbag reindex` before it can be read"
         raise ValueError(
-            f"{where}: not a readable ROS bag ({type(exc).__name__}: {exc}){hint}"
+            f"{where}: not a readable ROS bag ({type(exc).__name__}: {_one_line(exc)}){hint}"
         ) from exc
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
@@ -99,22 +108,85 @@ def iter_bag(
             else:
                 aligner.add("mag", t_ns, v["magnetic_field"] * UT_PER_T)
 
-        for conn, datas in _rows(reader, wanted):
-            name = conn.topic
-            batch[name].append((conn, datas))
-            waiting[name] += len(datas)
-            count += len(datas) if name == imu_topic else 0
-            if waiting[name] >= _BATCH:
-                drain(name)
-                yield from aligner.chunks()
+        try:
+            for conn, datas in _rows(reader, wanted):
+                name = conn.topic
+                batch[name].append((conn, datas))
+                waiting[name] += len(datas)
+                count += len(datas) if name == imu_topic else 0
+                if waiting[name] >= _BATCH:
+                    drain(name)
+                    yield from aligner.chunks()
+        except Exception as exc:  # rosbags' ReaderError, AssertionError, SerdeError, sqlite3's
+            # DatabaseError, OverflowError on a corrupt length: the bag is damaged from here on.
+            why = f"{type(exc).__name__}: {_one_line(exc)}"
+            storage = _mcap_storage(where)
+            if count == 0 and storage is not None:
+                # Nothing given out yet: our MCAP reader checks each chunk's CRC and reads on
+                # past a damaged one, where rosbags stops.
+                from replay.formats.mcap import iter_mcap
+
+                warnings.warn(
+                    f"{where}: rosbags stops at a damaged part ({why}); reading its MCAP "
+                    f"storage {storage.name} directly",
+                    stacklevel=2,
+                )
+                for part in iter_mcap(
+                    storage, topic=imu_topic, mag_topic=mag_name, samples=samples
+                ):
+                    count += len(part)
+                    yield part
+                _check_counts(where, wanted, imu_topic, count)
+                return
+            if count == 0:
+                raise ValueError(f"{where}: not a readable ROS bag ({why})") from None
+            warnings.warn(
+                f"{where}: the bag is damaged after {count} {imu_topic} messages ({why}); "
+                "read what came before",
+                stacklevel=2,
+            )
+            batch = {name: [] for name in streams}  # a batch may hold the damaged message
         if count == 0:
             raise ValueError(f"{where}: topic {imu_topic} has no messages")
         for name in streams:
             if batch[name]:
-                drain(name)
+                try:
+                    drain(name)
+                except Exception as exc:  # bytes that are not the message type they claim
+                    warnings.warn(
+                        f"{where}: the last {name} messages do not decode "
+                        f"({type(exc).__name__}: {str(exc)[:200]}); skipped",
+                        stacklevel=2,
+                    )
+        _check_counts(where, wanted, imu_topic, count)
         yield from aligner.chunks(final=True)
     finally:
         reader.close()
+
+
+def _one_line(exc: BaseException) -> str:
+    """A library's message on one line and at most 200 characters (rosbags quotes whole
+    message definitions, newlines and all)."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= 200 else text[:200] + "..."
+
+
+def _mcap_storage(where: Path) -> Path | None:
+    """The one MCAP storage file of a ROS 2 bag folder, or None."""
+    storage = sorted(where.glob("*.mcap")) if where.is_dir() else []
+    return storage[0] if len(storage) == 1 else None
+
+
+def _check_counts(where: Path, wanted: list, topic: str, count: int) -> None:
+    """Warn when fewer `topic` messages were read than the bag's own index or metadata lists
+    (rosbags stops quietly at a damaged region of MCAP storage)."""
+    listed = sum(int(getattr(c, "msgcount", 0) or 0) for c in wanted if c.topic == topic)
+    if listed > count:
+        warnings.warn(
+            f"{where}: read {count} of the {listed} {topic} messages the bag lists; "
+            f"{listed - count} missing (damaged storage)",
+            stacklevel=3,
+        )
 
 
 def _rows(reader, wanted: list) -> Iterator[tuple[object, list]]:
