@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ._jit_cache import kernel
 from ._kernel import (
     R_A,
     R_A2,
@@ -40,7 +40,7 @@ from ._layout import X_B, X_BA, X_P, X_V
 from ._scalar import qexp, qmul, qnormalize, qrotmat
 
 
-@njit(cache=True)
+@kernel
 def _unpack(row, off, nx, out):
     k = off
     for i in range(nx):
@@ -51,7 +51,7 @@ def _unpack(row, off, nx, out):
             k += 1
 
 
-@njit(cache=True)
+@kernel
 def _finv(row, nx, F):
     """F23⁻¹ = (I − G2)(I − G3) = I − G2 − G3 + G2 G3 (G2: position rows, G3: velocity rows)."""
     for i in range(nx):
@@ -87,7 +87,7 @@ def _finv(row, nx, F):
             F[X_P + 1, X_BA + k] = 0.5 * T * s1 - T * s1
 
 
-@njit(cache=True)
+@kernel
 def _propagated(p, row, Pp, nx, F, tmp, out):
     """P_a = F1 (P⁺ + attitude inflation of unusable gyro samples) F1ᵀ + Q: what the forward
     pass's _propagate computed at the start of this record's block (F, tmp: scratch)."""
@@ -131,7 +131,7 @@ def _propagated(p, row, Pp, nx, F, tmp, out):
             out[X_BA + k, X_BA + k] += qa
 
 
-@njit(cache=True)
+@kernel
 def _sandwich(A, P, nx, tmp, out):
     """out = A P Aᵀ."""
     for i in range(nx):
@@ -149,7 +149,7 @@ def _sandwich(A, P, nx, tmp, out):
             out[j, i] = a
 
 
-@njit(cache=True)
+@kernel
 def _cholesky(A, nx, L):
     """Lower Cholesky factor of A; a pivot that vanishes (an unobservable, zero-variance direction)
     leaves a zero column, which the solve treats as "no information" (pseudo-inverse)."""
@@ -173,7 +173,7 @@ def _cholesky(A, nx, L):
             L[i, j] = 0.0
 
 
-@njit(cache=True)
+@kernel
 def _solve(L, nx, v):
     """v ← A⁻¹ v in place, A = L Lᵀ (zero pivots skipped)."""
     for i in range(nx):
@@ -194,7 +194,7 @@ def _solve(L, nx, v):
         v[i] = a / L[i, i]
 
 
-@njit(cache=True)
+@kernel
 def _local_std(q, i, P, out):
     """out = sqrt(diag(Rᵀ P_φφ R)) with R = R(q[i])."""
     r = qrotmat(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
@@ -210,7 +210,7 @@ def _local_std(q, i, P, out):
         out[c] = math.sqrt(max(v, 0.0))
 
 
-@njit(cache=True)
+@kernel
 def _apply(q, b, i, p0, p1, p2, b0, b1, b2):
     dq = qexp(p0, p1, p2)
     w, x, y, z = qmul(dq[0], dq[1], dq[2], dq[3], q[i, 0], q[i, 1], q[i, 2], q[i, 3])
@@ -224,7 +224,7 @@ def _apply(q, b, i, p0, p1, p2, b0, b1, b2):
     b[i, 2] += b2
 
 
-@njit(cache=True)
+@kernel
 def rts(p, rec, nrec, nx, t, q, b, std):
     """Smooth the forward estimate (q (N,4), b (N,3), std (N,3), overwritten) with nrec records;
     p is the filter's parameter vector."""

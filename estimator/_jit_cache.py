@@ -10,6 +10,7 @@ when they differ, removes those modules' cache files so numba compiles afresh.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 from pathlib import Path
@@ -51,3 +52,36 @@ def refresh() -> None:
             stamp.write_text(digest)
     except OSError:
         pass  # a read-only install: its cache was built with its own sources
+
+
+@functools.cache
+def _dispatcher_class():
+    """numba's CPU dispatcher, with calls from other kernels typed by argument type, not value."""
+    from numba.core import types
+    from numba.core.registry import CPUDispatcher
+
+    class OneTypePerArgument(CPUDispatcher):
+        # numba types a constant argument (0, X_V, True) by its value and compiles the callee
+        # once per value, with everything the callee calls: `_horizontal_rows` was compiled 4
+        # times, `_update_1`, `_prior_pair` and `_rows_transition` twice. Typed by argument type,
+        # each kernel is compiled once.
+        def get_call_template(self, args, kws):
+            args = tuple(types.unliteral(a) for a in args)
+            kws = {k: types.unliteral(v) for k, v in kws.items()}
+            return super().get_call_template(args, kws)
+
+    return OneTypePerArgument
+
+
+def kernel(fn=None, **options):
+    """`numba.njit(cache=True, **options)`, compiled once per argument types, not values.
+
+    Use as `@kernel` or `@kernel(inline="always")`."""
+    from numba import njit
+
+    def wrap(f):
+        d = njit(cache=True, **options)(f)
+        d.__class__ = _dispatcher_class()  # the same dispatcher and cache; only call typing differs
+        return d
+
+    return wrap if fn is None else wrap(fn)

@@ -30,6 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ._jit_cache import kernel
 from ._layout import (
     FLAG_ACC_REJECTED,
     FLAG_GAP,
@@ -145,7 +146,7 @@ def _pidx(i, j):
     return S_P + i * NX + j
 
 
-@njit(cache=True)
+@kernel
 def _update_1(s, x, h, y, r, tilt_ok, nx):
     """Scalar Kalman update y = h·x + v, var(v) = r, on the error mean x (NX) and P inside s.
 
@@ -187,7 +188,7 @@ def _update_1(s, x, h, y, r, tilt_ok, nx):
     return innov * innov / sv
 
 
-@njit(cache=True)
+@kernel
 def _init_covariance(s, p, heading_known):
     for i in range(NX * NX):
         s[S_P + i] = 0.0
@@ -210,7 +211,7 @@ def _init_covariance(s, p, heading_known):
     s[_pidx(X_P + 1, X_P + 1)] = pv
 
 
-@njit(cache=True)
+@kernel
 def _heading_from_mag(q0, q1, q2, q3, mx, my, mz):
     """Rotate q about world z so that the horizontal world-frame field points north (+y)."""
     r = qrotmat(q0, q1, q2, q3)
@@ -224,7 +225,7 @@ def _heading_from_mag(q0, q1, q2, q3, mx, my, mz):
     return qmul(c, 0.0, 0.0, sn, q0, q1, q2, q3)
 
 
-@njit(cache=True)
+@kernel
 def _reset_block(s):
     s[S_BT] = 0.0
     for k in range(3):
@@ -242,7 +243,7 @@ def _reset_block(s):
     s[S_MN] = 0.0
 
 
-@njit(cache=True)
+@kernel
 def process_noise(p, T, rot, rot2):
     """Diagonal process noise over a block of T s in which the gyro turned rot rad (Σ|ω|dt) and
     Σ|ω|²dt = rot2: (attitude, gyro bias, velocity, position, accelerometer bias) per axis.
@@ -260,7 +261,7 @@ def process_noise(p, T, rot, rot2):
     return qphi, qb, qv, qp, qa
 
 
-@njit(cache=True)
+@kernel
 def _propagate(s, p, x, nx):
     """φ' = φ − S δb over the block; add process noise. (x is zero here.)"""
     T = s[S_BT]
@@ -293,7 +294,7 @@ def _propagate(s, p, x, nx):
         s[_pidx(X_BA + k, X_BA + k)] += qa
 
 
-@njit(cache=True)
+@kernel
 def _rows_transition(s, x, h, ra, rb, nx):
     """Apply Φ = I + G to the error mean x and covariance, where G is nonzero only in rows ra, rb.
 
@@ -332,7 +333,7 @@ def _rows_transition(s, x, h, ra, rb, nx):
         s[_pidx(i, rb)] += a1
 
 
-@njit(cache=True)
+@kernel
 def _horizontal_rows(s, h, off, ax, ay, az, cv, iv, ca, ci, kba):
     """Fill h[off:off+NX] and h[off+NX:off+2*NX] with the x and y rows of a horizontal kinematic
     quantity: −[A]x φ (A = the block's integrated world specific force), cv at column iv + axis,
@@ -355,7 +356,7 @@ def _horizontal_rows(s, h, off, ax, ay, az, cv, iv, ca, ci, kba):
         h[off + NX + X_BA + k] = -kba * s[S_SI + 3 + k]
 
 
-@njit(cache=True)
+@kernel
 def _prior_pair(s, p, x, h, y0, y1, r, nx, ks):
     """The two horizontal components of a trajectory-prior pseudo-measurement 0 = h·x_true − w,
     var(w) = r each: rows in h[:NX] and h[2*NX:3*NX] (h[NX:2*NX] is scratch).
@@ -419,7 +420,7 @@ def _prior_pair(s, p, x, h, y0, y1, r, nx, ks):
     return down
 
 
-@njit(cache=True)
+@kernel
 def _mag_update(s, p, x, h, rest_gyr_norm, nx):
     """Heading-only magnetometer update from the block mean world-frame field, with disturbance logic."""
     T = s[S_BT]
@@ -542,12 +543,12 @@ R_GINFL = 20  # attitude variance added by unusable gyro samples in the block, r
 R_DX = 21  # nx: injected error mean
 
 
-@njit(cache=True)
+@kernel
 def rec_size(nx):
     return R_DX + nx + nx * (nx + 1) // 2
 
 
-@njit(cache=True)
+@kernel
 def _store_packed(s, rec, off, nx):
     k = off
     for i in range(nx):
@@ -556,7 +557,7 @@ def _store_packed(s, rec, off, nx):
             k += 1
 
 
-@njit(cache=True)
+@kernel
 def _rec_begin(s, rec, rec_n, i, nx):
     """Open record rec_n[0] for the block ending at sample i: its integrals and the propagated P."""
     r = rec_n[0]
@@ -576,7 +577,7 @@ def _rec_begin(s, rec, rec_n, i, nx):
     row[R_ROT2] = s[S_ROT2]
 
 
-@njit(cache=True)
+@kernel
 def _rec_end(s, rec, rec_n, x, nx):
     """Close the open record: the injected error and the covariance after the block."""
     r = rec_n[0]
@@ -591,13 +592,13 @@ def _rec_end(s, rec, rec_n, x, nx):
         rec[r + 1, R_GINFL] = 0.0
 
 
-@njit(cache=True)
+@kernel
 def _nx_used(p):
     # with the accelerometer bias off its rows/columns of P are exactly zero: skip them
     return NX if (p[P_ACC_BIAS_INIT] > 0.0 or p[P_ACC_BIAS_RW] > 0.0) else NX - 3
 
 
-@njit(cache=True)
+@kernel
 def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
     """Covariance propagation and all measurement updates for the block that just ended."""
     T = s[S_BT]
@@ -712,7 +713,7 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
     _reset_block(s)
 
 
-@njit(cache=True)
+@kernel
 def _store_std(s):
     """1σ of the local error δθ = R^T φ: sqrt(diag(R^T P_φφ R))."""
     r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
@@ -742,7 +743,7 @@ def _write_q(out_q, i, q0, q1, q2, q3, s, lead):
     out_q[i, 3] = q3
 
 
-@njit(cache=True)
+@kernel
 def run(
     p,
     s,

@@ -18,11 +18,15 @@ from __future__ import annotations
 import math
 import os
 import sys
+from typing import TYPE_CHECKING
 
 import numpy as np
-from rich.console import Console
-from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
-from rich.table import Table
+
+# rich is imported where it is used: `orient --help` builds these parsers without it
+if TYPE_CHECKING:
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.table import Table
 
 __all__ = ["add_parsers", "run_calibrate", "run_noise"]
 
@@ -96,10 +100,14 @@ def add_parsers(subparsers) -> None:
 
 
 def _console() -> Console:
+    from rich.console import Console
+
     return Console(stderr=False, highlight=False)
 
 
 def _progress(console: Console) -> Progress:
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
     return Progress(
         SpinnerColumn(),
         TextColumn("{task.description}"),
@@ -175,6 +183,8 @@ def run_calibrate(args) -> int:
             )
         except CalibrationError as exc:
             bar.stop()
+            from rich.console import Console
+
             _print_failure(Console(stderr=True, highlight=False), args.log, exc)
             raise ValueError(str(exc)) from None
         bar.update(task, description=f"writing {args.output}", completed=1.0)
@@ -198,6 +208,8 @@ def _print_failure(console: Console, log: str, exc) -> None:
 
 
 def _intervals_table(result) -> Table:
+    from rich.table import Table
+
     det = result.detection
     table = Table(title="still intervals", title_justify="left")
     for col in ("", "from s", "to s", "held s", "up", "|a| - g raw", "|a| - g cal", "note"):
@@ -233,6 +245,8 @@ def _fmt(value: np.ndarray, sigma: np.ndarray | None, scale: float = 1.0) -> str
 
 
 def _print_result(console: Console, args, result) -> None:
+    from rich.table import Table
+
     cal = result.calibration
     console.print(_intervals_table(result))
     for w in result.warnings:
@@ -425,6 +439,8 @@ def run_delay(args) -> int:
         bar.update(task, completed=1.0)
     dt = fit.sample_interval_s
     ahead = suggested_predict_ahead_s(fit.delay_s, dt)
+    from rich.table import Table
+
     table = Table(title=f"gyro delay: {args.log}", show_header=False)
     table.add_column("what")
     table.add_column("value", justify="right")
@@ -481,6 +497,8 @@ def noise_toml(report, source: str = "") -> str:
 
 
 def _print_noise(console: Console, report, rec) -> None:
+    from rich.table import Table
+
     table = Table(
         title=f"Allan deviation: {report.duration_s:.0f} s at {report.rate_hz:.4g} Hz",
         title_justify="left",

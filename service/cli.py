@@ -23,17 +23,51 @@ import sys
 
 __all__ = ["main"]
 
+# Building the parser imports nothing heavy: `orient --help` and `orient status` start about as
+# fast as Python with NumPy, and each subcommand imports what it uses in its `_run_X`. What a
+# parser needs from a heavy module (the scenario names live beside the simulator, which imports the
+# estimator and its compiled kernels) is read only when that subcommand's arguments are checked or
+# its help is printed.
 
-def _add_synth(sub) -> None:
+
+class _Scenarios:
+    """The synthetic scenarios' names, as argparse `choices`, imported on first use."""
+
+    def _names(self) -> list[str]:
+        from replay.synthetic import SCENARIOS
+
+        return sorted(SCENARIOS)
+
+    def __contains__(self, name) -> bool:
+        return name in self._names()
+
+    def __iter__(self):
+        return iter(self._names())
+
+
+def _scenarios_epilog() -> str:
     from replay.synthetic import SCENARIOS
 
+    return "scenarios: " + "; ".join(f"{k}: {v}" for k, v in SCENARIOS.items())
+
+
+class _Parser(argparse.ArgumentParser):
+    """A subcommand's parser whose epilog may be a function, called only when help is printed."""
+
+    def format_help(self) -> str:
+        if callable(self.epilog):
+            self.epilog = self.epilog()
+        return super().format_help()
+
+
+def _add_synth(sub) -> None:
     p = sub.add_parser(
         "synth",
         help="write a synthetic recording with exact ground truth",
         description="Write a synthetic IMU recording (CSV: t, gyr_*, acc_*, mag_*, truth q_*).",
-        epilog="scenarios: " + "; ".join(f"{k}: {v}" for k, v in SCENARIOS.items()),
+        epilog=_scenarios_epilog,
     )
-    p.add_argument("scenario", choices=sorted(SCENARIOS), metavar="SCENARIO")
+    p.add_argument("scenario", choices=_Scenarios(), metavar="SCENARIO")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, help="output file (.csv)")
     p.add_argument("--duration", type=float, default=None, help="seconds (scenario default)")
@@ -222,8 +256,6 @@ def _run_replay(args) -> int:
 
 
 def _add_demo(sub) -> None:
-    from replay.synthetic import SCENARIOS
-
     p = sub.add_parser(
         "demo",
         help="the estimator live on a simulated IMU (no hardware)",
@@ -234,7 +266,7 @@ def _add_demo(sub) -> None:
         "scenario",
         nargs="?",
         default="slow-rotation",
-        choices=sorted(SCENARIOS),
+        choices=_Scenarios(),
         metavar="SCENARIO",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -252,7 +284,6 @@ def _run_demo(args) -> int:
 
 
 def _add_daemon(sub) -> None:
-    from replay.synthetic import SCENARIOS
     from service.config import I2C_CHIPS
 
     p = sub.add_parser(
@@ -267,7 +298,7 @@ def _add_daemon(sub) -> None:
     p.add_argument(
         "--simulate", action="store_true", help="an emulated chip instead of the configured sensor"
     )
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), metavar="NAME", help="simulated motion")
+    p.add_argument("--scenario", choices=_Scenarios(), metavar="NAME", help="simulated motion")
     p.add_argument("--seed", type=int, help="simulated scenario's seed")
     p.add_argument("--chip", choices=sorted(I2C_CHIPS), help="simulated chip (default mpu6050)")
     p.add_argument("--rate", type=float, metavar="HZ", help="sensor output data rate, Hz")
@@ -403,7 +434,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="orient", description="IMU orientation: estimate, replay, simulate."
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=_Parser
+    )
     _add_demo(sub)
     _add_synth(sub)
     _add_replay(sub)
@@ -417,7 +450,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except KeyboardInterrupt:
+        return 130
     try:
         return args.run(args)
     except (ValueError, OSError) as exc:
@@ -430,8 +466,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"orient {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return 130
+    except KeyboardInterrupt:  # the daemon's Ctrl-C is its normal stop, at any moment
+        return 0 if args.command == "daemon" else 130
 
 
 if __name__ == "__main__":

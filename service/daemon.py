@@ -297,8 +297,7 @@ class Daemon:
                 return 2
         log.info("starting", extra=kv(config=cfg.source))  # the config is good
         self.filter = OrientationFilter(**cfg.filter)
-        _warm_up(cfg.filter)
-        if self._stop:
+        if not self._load_kernels():
             log.info("stopped before the sensor was opened")
             return 0
         from drivers.errors import DriverError
@@ -355,6 +354,58 @@ class Daemon:
         finally:
             self._shutdown()
         return code
+
+    def _load_kernels(self) -> bool:
+        """Load (on a first start: compile) the compiled kernels before the sensor is opened, so
+        the first batch is not late; False if a stop was asked meanwhile.
+
+        The work runs in a helper thread: this one prints what is happening, with progress, and
+        answers SIGINT/SIGTERM at once instead of when the compiler is done."""
+        import threading
+
+        tty = sys.stderr.isatty()
+        show = self.display == "on" or (
+            self.display == "auto" and (tty or self.cfg.sensor.type == "simulated")
+        )
+        done: list[BaseException | None] = []
+
+        def work() -> None:
+            try:
+                _warm_up(self.cfg.filter, self.cfg.sensor)
+                done.append(None)
+            except BaseException as exc:  # re-raised in the main thread
+                done.append(exc)
+
+        t0 = time.monotonic()
+        worker = threading.Thread(target=work, name="orient-kernels", daemon=True)
+        with _CompileCounter() as compiled:
+            worker.start()
+            worker.join(0.3)  # a warm cache loads in about this: no progress line then
+            next_line = time.monotonic()
+            while worker.is_alive() and not self._stop:
+                if show and time.monotonic() >= next_line:
+                    line = (
+                        f"orient daemon: compiling the estimator's kernels (first start only: "
+                        f"~20-60 s on 2 cores; later starts load them in ~1 s)  "
+                        f"{compiled.count} functions, {time.monotonic() - t0:.0f} s"
+                    )
+                    _write_progress(line, tty)
+                    next_line = time.monotonic() + (0.5 if tty else 5.0)
+                worker.join(0.1)
+        if show and time.monotonic() - t0 > 0.3:
+            _write_progress(
+                f"orient daemon: kernels ready in {time.monotonic() - t0:.1f} s"
+                if not self._stop
+                else "orient daemon: stopped while compiling",
+                tty,
+                end=True,
+            )
+        if self._stop:
+            return False  # the compiling thread is a daemon thread: it ends with the process
+        if done and done[0] is not None:
+            raise done[0]
+        log.info("kernels ready", extra=kv(load_s=round(time.monotonic() - t0, 2)))
+        return True
 
     def _shutdown(self) -> None:
         t0 = time.monotonic()
@@ -655,14 +706,62 @@ def predict_ahead_for(filter_params: dict, desc: dict) -> float | None:
     return suggested_predict_ahead_s(delay, 1.0 / float(desc["odr_hz"]))
 
 
-def _warm_up(params: dict) -> None:
-    """Load the compiled kernel now, so the first real batch is not late."""
+def _warm_up(params: dict, sensor=None) -> None:
+    """Load the compiled kernels now, so the first real batch is not late: the filter's and, for
+    a simulated sensor, the rotation kernels its scenario and the live line's error use."""
     f = OrientationFilter(**params)
     t = np.array([0.0, 0.005])
     g = np.zeros((2, 3))
     a = np.tile([0.0, 0.0, 9.81], (2, 1))
     f.update(t, g, a, None)
     f.update(t + 0.01, g, a, np.tile([20.0, 0.0, -40.0], (2, 1)))
+    if sensor is not None and sensor.type == "simulated":
+        from replay import synthetic
+        from replay.metrics import error_angles
+
+        rec = synthetic.generate(sensor.scenario, seed=sensor.seed, duration_s=1.0)
+        error_angles(rec.quat[:1], rec.quat[1:2])  # as the live line and the truth beside it
+        rotation.to_euler(rec.quat[0], "ZYX", degrees=True)
+        rotation.slerp(rec.quat[0], rec.quat[1], 0.5)
+        rotation.conjugate(rotation.from_matrix(np.eye(3)))  # the mounting
+
+
+class _CompileCounter:
+    """Counts the functions numba finishes compiling while it is entered (`count`)."""
+
+    def __enter__(self):
+        from numba.core import event
+
+        self.count = 0
+        outer = self
+
+        class Listener(event.Listener):
+            def on_start(self, ev) -> None:
+                pass
+
+            def on_end(self, ev) -> None:
+                outer.count += 1
+
+        self._listener = Listener()
+        event.register("numba:compile", self._listener)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        from numba.core import event
+
+        event.unregister("numba:compile", self._listener)
+
+
+def _write_progress(line: str, tty: bool, end: bool = False) -> None:
+    """A start-up progress line on stderr: rewritten in place on a terminal."""
+    try:
+        if tty:
+            sys.stderr.write("\r" + line + "\x1b[K" + ("\n" if end else ""))
+        else:
+            sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+    except (BlockingIOError, BrokenPipeError):
+        pass
 
 
 def run(cfg: DaemonConfig, display: str = "auto") -> int:

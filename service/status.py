@@ -8,7 +8,6 @@ import time
 
 import numpy as np
 
-from estimator import rotation
 from service.client import Control, DaemonUnavailable, Subscriber
 from service.message import Status
 
@@ -21,13 +20,20 @@ def _flag_names(flags: int) -> str:
 
 
 def listen(endpoint: str | None, count: int | None, timeout: float, refresh_s: float) -> int:
-    """Print the live orientation: yaw/pitch/roll (intrinsic ZYX) and the quaternion."""
+    """Print the live orientation: yaw/pitch/roll (intrinsic ZYX) and the quaternion.
+
+    Only fresh samples are shown: the rotation code is loaded before subscribing (messages would
+    queue while it loads), and what queued while a line was printed is skipped to the newest.
+    """
+    from estimator import rotation  # imported (and its kernel loaded) before subscribing
+
+    rotation.to_euler(np.array([1.0, 0.0, 0.0, 0.0]), "ZYX", degrees=True)
     tty = sys.stdout.isatty()
     shown = 0
     last = 0.0
     with Subscriber(endpoint) as sub:
         while count is None or shown < count:
-            got = sub.recv(timeout)
+            got = _newest(sub, timeout)
             if got is None:
                 if shown == 0:
                     raise DaemonUnavailable(
@@ -61,6 +67,17 @@ def listen(endpoint: str | None, count: int | None, timeout: float, refresh_s: f
                 print(line, flush=True)
             shown += 1
     return 0
+
+
+def _newest(sub: Subscriber, timeout: float):
+    """The next estimate message, or the newest of those already queued (None on timeout, s)."""
+    got = None
+    while True:
+        nxt = sub.recv(timeout if got is None else 0.0)
+        if nxt is None:
+            return got
+        if nxt[0] == "estimate":
+            got = nxt
 
 
 def _vec(v, scale=1.0, fmt="{:+.4f}") -> str:

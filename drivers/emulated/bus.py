@@ -34,7 +34,9 @@ class EmulatedBus:
 
     Attributes:
         transfers, bytes_moved: counters.
-        cpu_ns: host CPU time spent inside this bus's methods (the emulator's own cost).
+        cpu_ns: CPU time the calling thread spent inside this bus's methods (the emulator's own
+            cost; thread CPU time, not wall time, so that it stays a share of the process's CPU
+            time when the machine is busy and the thread is preempted mid-call).
     """
 
     def __init__(self, clock: SimClock | None = None, bus_hz: float | None = 400_000) -> None:
@@ -111,54 +113,54 @@ class EmulatedBus:
     # -- smbus2.SMBus's methods -----------------------------------------------------------------
 
     def read_byte_data(self, i2c_addr: int, register: int, force=None) -> int:
-        t0 = time.perf_counter_ns()
+        t0 = time.thread_time_ns()
         try:
             return self._read(i2c_addr, register, 1)[0]
         finally:
-            self.cpu_ns += time.perf_counter_ns() - t0
+            self.cpu_ns += time.thread_time_ns() - t0
 
     def write_byte_data(self, i2c_addr: int, register: int, value: int, force=None) -> None:
-        t0 = time.perf_counter_ns()
+        t0 = time.thread_time_ns()
         try:
             self._write(i2c_addr, register, bytes([value & 0xFF]))
         finally:
-            self.cpu_ns += time.perf_counter_ns() - t0
+            self.cpu_ns += time.thread_time_ns() - t0
 
     def read_word_data(self, i2c_addr: int, register: int, force=None) -> int:
         """SMBus word: the low byte comes first (the register's byte, then the next one)."""
-        t0 = time.perf_counter_ns()
+        t0 = time.thread_time_ns()
         try:
             lo, hi = self._read(i2c_addr, register, 2)
             return lo | (hi << 8)
         finally:
-            self.cpu_ns += time.perf_counter_ns() - t0
+            self.cpu_ns += time.thread_time_ns() - t0
 
     def write_word_data(self, i2c_addr: int, register: int, value: int, force=None) -> None:
-        t0 = time.perf_counter_ns()
+        t0 = time.thread_time_ns()
         try:
             self._write(i2c_addr, register, bytes([value & 0xFF, (value >> 8) & 0xFF]))
         finally:
-            self.cpu_ns += time.perf_counter_ns() - t0
+            self.cpu_ns += time.thread_time_ns() - t0
 
     def read_i2c_block_data(
         self, i2c_addr: int, register: int, length: int, force=None
     ) -> list[int]:
         if length > I2C_SMBUS_BLOCK_MAX:
             raise ValueError(f"Desired block length over {I2C_SMBUS_BLOCK_MAX} bytes")
-        t0 = time.perf_counter_ns()
+        t0 = time.thread_time_ns()
         try:
             return list(self._read(i2c_addr, register, length))
         finally:
-            self.cpu_ns += time.perf_counter_ns() - t0
+            self.cpu_ns += time.thread_time_ns() - t0
 
     def write_i2c_block_data(self, i2c_addr: int, register: int, data, force=None) -> None:
         if len(data) > I2C_SMBUS_BLOCK_MAX:
             raise ValueError(f"Data length cannot exceed {I2C_SMBUS_BLOCK_MAX} bytes")
-        t0 = time.perf_counter_ns()
+        t0 = time.thread_time_ns()
         try:
             self._write(i2c_addr, register, bytes(data))
         finally:
-            self.cpu_ns += time.perf_counter_ns() - t0
+            self.cpu_ns += time.thread_time_ns() - t0
 
     def write_byte(self, i2c_addr: int, value: int, force=None) -> None:
         """Set the register pointer (a write of the register address alone)."""
@@ -176,7 +178,7 @@ class EmulatedBus:
     def i2c_rdwr(self, *i2c_msgs) -> None:
         """Combined transfers (smbus2.i2c_msg): a write sets the register pointer (first byte)
         and writes the rest; a read reads from the pointer, any length."""
-        t0 = time.perf_counter_ns()
+        t0 = time.thread_time_ns()
         try:
             for msg in i2c_msgs:
                 address = msg.addr
@@ -199,7 +201,7 @@ class EmulatedBus:
                         self._chip(address)
                         self._spend(1)
         finally:
-            self.cpu_ns += time.perf_counter_ns() - t0
+            self.cpu_ns += time.thread_time_ns() - t0
 
     def close(self) -> None:
         self.closed = True

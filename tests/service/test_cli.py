@@ -146,3 +146,36 @@ def test_replay_takes_the_daemons_parameters_from_sidecars_and_ignores_bad_ones(
         side(1, bad)
         assert _recorded_params(logs) == ()
         assert "not usable" in capsys.readouterr().out
+
+
+_HEAVY = ("numba", "jax", "estimator._kernel", "estimator.filter", "replay.synthetic", "rich")
+
+
+@pytest.mark.parametrize(
+    "code",
+    [
+        "import service.cli as c; c.build_parser()",
+        # `orient status` with no daemon: the parser, the status module, one refused request
+        "import service.cli as c, service.status; c.build_parser()",
+    ],
+)
+def test_the_parser_and_status_import_no_compiled_kernels_nor_jax(code):
+    """`orient --help` and `orient status` start fast: neither numba (nor the kernels it would
+    load), JAX, the simulator nor rich is imported to build the parser."""
+    probe = f"{code}; import sys; print(sorted(m for m in sys.modules if m.startswith({_HEAVY!r})))"
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True, timeout=60
+    ).stdout
+    assert out.strip() == "[]"
+
+
+def test_help_lists_every_subcommand_and_scenarios_show_in_synth_help(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    for cmd in ("demo", "synth", "replay", "daemon", "listen", "status", "calibrate", "noise"):
+        assert cmd in text
+    with pytest.raises(SystemExit):
+        main(["synth", "--help"])
+    epilog = " ".join(capsys.readouterr().out.split())  # read only when help is printed
+    assert "scenarios:" in epilog and "vibration:" in epilog and "static:" in epilog
