@@ -1,6 +1,7 @@
 """End-to-end replay cost per format: read a log, estimate, write the estimates, against the filter alone.
 
     python benchmarks/replay.py [--minutes 60] [--rate 1000] [--formats csv,mcap,rosbag] [--repeat 3]
+    python benchmarks/replay.py --ecosystem 2,10,60 [--repeat 3]
 
 The log is a 1 kHz synthetic recording (a minute of `slow-rotation`, repeated) of the given length,
 written once per format outside the timing. Then, per format, in one process: reading alone
@@ -16,6 +17,11 @@ chunks and compressing the output's (at the replay's level); the bag, sqlite fet
 zstd compressing the output; for all, writing the output's bytes to a file. (Formatting the CSV's
 estimate cells is left out: no library formats them faster than ours, so it has no floor.) Those CPU-seconds and the filter's, spread perfectly over every core
 (but a single-threaded library call on one), are the least time a replay of that format can take.
+
+With `--ecosystem`, `orient replay LOG -o OUT` runs against what a user would write instead, each
+as a whole process (`_ecosystem.py`: pandas/pyarrow + VQF + `to_csv` on CSV; rosbags' AnyReader +
+VQF + mcap-ros2-support's writer on a ROS 2 bag; mcap's reader + VQF + that writer on MCAP).
+Targets: ours >= 3x faster than the pandas pipeline and >= 5x than the rosbags one, at every length.
 """
 
 from __future__ import annotations
@@ -171,14 +177,66 @@ def floor_s(name: str, src: Path, out: Path, filter_s: float, repeat: int) -> fl
     return best
 
 
+def _process_s(cmd: list[str]) -> float:
+    """Wall seconds of `cmd` as a whole process (imports included); it must succeed."""
+    import subprocess
+
+    start = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    return time.perf_counter() - start
+
+
+def ecosystem(minutes_list: list[float], rate_hz: float, repeat: int, console) -> None:
+    """`orient replay LOG -o OUT` against what a user would write instead (`_ecosystem.py`), both
+    as whole processes, in turn (A B A B ...: a busy machine slows both alike); medians."""
+    pairs = (("csv", "pandas", "log.csv", "out.csv"), ("rosbag", "rosbags", "bag", "out.mcap"),
+             ("mcap", "mcap", "log.mcap", "out.mcap"))  # fmt: skip
+    targets = {"pandas": 3.0, "rosbags": 5.0, "mcap": None}
+    eco = [sys.executable, os.path.join(_HERE, "_ecosystem.py")]
+    orient = [sys.executable, "-m", "service.cli", "replay"]
+    table = Table(title="orient replay against the ecosystem's pipeline (whole processes, medians)")
+    for col in ("log", "format", "ours s", "pipeline", "theirs s", "theirs / ours", "target"):
+        table.add_column(col, justify="right")
+    for minutes in minutes_list:
+        rec = make_log(minutes, rate_hz)
+        with tempfile.TemporaryDirectory() as tmp:
+            for fmt, name, src_name, out_name in pairs:
+                src, out = Path(tmp) / src_name, Path(tmp) / out_name
+                with console.status(f"writing the {minutes:g}-minute {fmt} log"):
+                    write_bag(src, rec) if fmt == "rosbag" else formats.write(src, rec)
+                ours, theirs = [], []
+                for _ in range(repeat):
+                    with console.status(f"{minutes:g} min {fmt}: orient replay / {name}"):
+                        ours.append(_process_s([*orient, str(src), "-o", str(out)]))
+                        theirs.append(_process_s([*eco, name, str(src), str(out)]))
+                ratio = float(np.median(np.array(theirs) / np.array(ours)))
+                goal = targets[name]
+                style = "green" if goal is None or ratio >= goal else "red"
+                table.add_row(
+                    f"{minutes:g} min", fmt, f"{np.median(ours):.2f}", name,
+                    f"{np.median(theirs):.2f}", f"[{style}]{ratio:.1f}x[/{style}]",
+                    "-" if goal is None else f">= {goal:g}x",
+                )  # fmt: skip
+    console.print(table)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=60.0, help="log length (default 60)")
     parser.add_argument("--rate", type=float, default=1000.0, help="sample rate Hz (default 1000)")
     parser.add_argument("--formats", default="csv,mcap,rosbag", help="comma-separated formats")
     parser.add_argument("--repeat", type=int, default=1, help="best of this many (default 1)")
+    parser.add_argument(
+        "--ecosystem",
+        metavar="MINUTES,...",
+        help="instead: orient replay against the ecosystem's pipelines on logs of these lengths",
+    )
     args = parser.parse_args()
     console = Console(width=max(Console().width, 120))
+    if args.ecosystem:
+        lengths = [float(m) for m in args.ecosystem.split(",")]
+        ecosystem(lengths, args.rate, max(args.repeat, 3), console)
+        return
     rec = make_log(args.minutes, args.rate)
     n = len(rec)
     console.print(f"log: {n:,} samples ({args.minutes:g} min at {args.rate:g} Hz)")

@@ -56,6 +56,23 @@ WORKERS = 2
 _NP_TYPES = {"float": np.float64, "int": np.int64, "bool": np.int8}
 
 
+def _numpy(column, dtype) -> np.ndarray:
+    """A pyarrow column of fixed-width numbers as a NumPy array, nulls as NaN (floats only have
+    them here), read from its buffers: pyarrow's `to_numpy` imports pandas when it is installed,
+    seconds once per process, which a replay of a short log would mostly spend on that."""
+    arr = column.combine_chunks()
+    n = len(arr)
+    if n == 0:
+        return np.empty(0, dtype)
+    validity, data = arr.buffers()[:2]
+    width = np.dtype(dtype).itemsize
+    values = np.frombuffer(data, dtype=dtype, count=n, offset=arr.offset * width).copy()
+    if arr.null_count:
+        bits = np.unpackbits(np.frombuffer(validity, np.uint8), bitorder="little")
+        values[bits[arr.offset : arr.offset + n] == 0] = np.nan
+    return values
+
+
 # --------------------------------------------------------------------------------------------
 # Writing
 # --------------------------------------------------------------------------------------------
@@ -686,15 +703,7 @@ def _blocks(path, header: list[str], header_line: int, kinds, samples: int):
                 if column.null_count and not optional:
                     yield text, starts, ends, None
                     return
-                if kinds[c][0] == "float":
-                    values = column.to_numpy(zero_copy_only=False)
-                    if column.null_count:
-                        values = np.where(np.asarray(column.is_null()), np.nan, values)
-                    columns[c] = np.ascontiguousarray(values, dtype=np.float64)
-                else:
-                    columns[c] = np.ascontiguousarray(
-                        column.to_numpy(), dtype=_NP_TYPES[kinds[c][0]]
-                    )
+                columns[c] = _numpy(column, _NP_TYPES[kinds[c][0]])
             if _MOVEMENT in columns:
                 flags = columns[_MOVEMENT]
                 if not np.all((flags == 0) | (flags == 1)):

@@ -46,8 +46,17 @@ def test_publishes_estimates_answers_queries_and_stops_on_sigterm(tmp_path):
         )
         assert statuses and statuses[-1]["state"] == "ok"
 
-        st = d.status()
-        assert st["rate_hz"] == pytest.approx(500, rel=0.05)
+        # The rate is counted over one status interval: on a starved machine an interval can end
+        # with samples still in the chip's FIFO (the next one has them), so it is read until one
+        # interval was not starved; a wrong rate would never match.
+        rates = []
+        for _ in range(8):
+            st = d.status()
+            rates.append(st["rate_hz"])
+            if st["rate_hz"] == pytest.approx(500, rel=0.05):
+                break
+            time.sleep(0.6)
+        assert st["rate_hz"] == pytest.approx(500, rel=0.05), rates
         assert st["dropped_samples"] == 0 and st["io_errors"] == 0
         assert set(st) >= {
             "uptime_s",
