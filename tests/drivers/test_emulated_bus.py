@@ -83,3 +83,25 @@ def test_mpu_fifo_port_does_not_auto_increment_and_int_status_clears_on_read():
     assert len(bytes(r)) == 600
     hi, lo = bus.read_i2c_block_data(0x68, 0x72, 2)
     assert (hi << 8 | lo) == len(chip.fifo) < 500
+
+
+def test_cpu_ns_counts_cpu_time_not_time_the_thread_waited():
+    """`cpu_ns` is the emulator's share of the daemon's CPU (`orient status`): time the thread
+    spends off the CPU inside a transfer (preempted on a busy machine; here a sleep) is not in it,
+    so the share cannot exceed the process's own CPU time."""
+    import time
+
+    class Slow(MPU6050Model):
+        def read_bytes(self, reg, n):
+            time.sleep(0.05)
+            return super().read_bytes(reg, n)
+
+    with EmulatedBus() as bus:
+        bus.add(Slow())
+        cpu0, wall0 = time.process_time_ns(), time.monotonic_ns()
+        for _ in range(4):
+            bus.read_byte_data(0x68, 0x75)
+        cpu, wall = time.process_time_ns() - cpu0, time.monotonic_ns() - wall0
+    assert wall >= 0.2e9  # four sleeps of 50 ms happened inside the transfers
+    assert bus.cpu_ns <= cpu  # within the process's own CPU time
+    assert bus.cpu_ns < 0.02e9  # (with wall time it would be >= 0.2 s)

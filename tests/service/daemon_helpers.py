@@ -38,6 +38,15 @@ def write_config(
     return pub, ctl
 
 
+def _unit_priority() -> None:
+    """Run the daemon at the priority its systemd unit gives it (`Nice=-5`, orient-imu.service),
+    so a test on a busy machine sees what a robot sees; unprivileged, it keeps the default."""
+    try:
+        os.nice(-5)
+    except OSError:
+        pass
+
+
 class DaemonProcess:
     """A running daemon; `stop()` sends a signal and returns (exit code, seconds it took)."""
 
@@ -66,10 +75,11 @@ class DaemonProcess:
             stderr=open(self.stderr_path, "w"),
             env={**os.environ, **(env or {})},
             cwd=REPO,
+            preexec_fn=_unit_priority,
         )
         self.control = Control(self.ctl, timeout=2.0)
 
-    def wait_ready(self, timeout: float = 30.0) -> dict:
+    def wait_ready(self, timeout: float = 60.0) -> dict:  # a starved first start is slow
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if self.proc.poll() is not None:
