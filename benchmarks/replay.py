@@ -186,7 +186,13 @@ def _process_s(cmd: list[str]) -> float:
     return time.perf_counter() - start
 
 
-def ecosystem(minutes_list: list[float], rate_hz: float, repeat: int, console) -> None:
+def ecosystem(
+    minutes_list: list[float],
+    rate_hz: float,
+    repeat: int,
+    console,
+    wanted=("csv", "rosbag", "mcap"),
+) -> None:
     """`orient replay LOG -o OUT` against what a user would write instead (`_ecosystem.py`), both
     as whole processes, in turn (A B A B ...: a busy machine slows both alike); medians."""
     pairs = (("csv", "pandas", "log.csv", "out.csv"), ("rosbag", "rosbags", "bag", "out.mcap"),
@@ -200,7 +206,7 @@ def ecosystem(minutes_list: list[float], rate_hz: float, repeat: int, console) -
     for minutes in minutes_list:
         rec = make_log(minutes, rate_hz)
         with tempfile.TemporaryDirectory() as tmp:
-            for fmt, name, src_name, out_name in pairs:
+            for fmt, name, src_name, out_name in (p for p in pairs if p[0] in wanted):
                 src, out = Path(tmp) / src_name, Path(tmp) / out_name
                 with console.status(f"writing the {minutes:g}-minute {fmt} log"):
                     write_bag(src, rec) if fmt == "rosbag" else formats.write(src, rec)
@@ -235,7 +241,7 @@ def main() -> None:
     console = Console(width=max(Console().width, 120))
     if args.ecosystem:
         lengths = [float(m) for m in args.ecosystem.split(",")]
-        ecosystem(lengths, args.rate, max(args.repeat, 3), console)
+        ecosystem(lengths, args.rate, max(args.repeat, 3), console, args.formats.split(","))
         return
     rec = make_log(args.minutes, args.rate)
     n = len(rec)

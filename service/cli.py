@@ -454,6 +454,27 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except KeyboardInterrupt:
         return 130
+    if argv is None and args.command == "daemon":  # the program itself, not a caller's main([...])
+        _exit_now(_run_guarded(args))
+    return _run_guarded(args)
+
+
+def _exit_now(code: int) -> None:
+    """End the daemon's process once it has stopped: everything is closed and flushed by then,
+    and the interpreter's own teardown (freeing the scenario, numba's and LLVM's objects) took
+    3-6 s on a busy machine, which a `systemctl stop` or a Ctrl-C would wait for."""
+    import logging
+
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
+def _run_guarded(args) -> int:
     try:
         return args.run(args)
     except (ValueError, OSError) as exc:

@@ -142,3 +142,13 @@ def collect(sub: Subscriber, seconds: float, status: bool = False):
         (recs if kind == "estimate" else statuses).append(value)
     out = np.concatenate(recs) if recs else None
     return (out, statuses) if status else out
+
+
+def assert_no_sample_lost_but_to_overflow(st: dict, log: str) -> None:
+    """No sample dropped, unless the chip's FIFO overflowed while the daemon was starved of CPU
+    for longer than the FIFO holds (46 ms for an MPU-9250 with its magnetometer at 500 Hz, on a
+    busy machine): the chip lost those, and the daemon must then have logged the overflow while
+    running (after `publishing`), so that no loss goes unreported."""
+    if st["dropped_samples"]:
+        running = log.split("msg=publishing", 1)[-1]
+        assert "FIFO overflow" in running, (st["dropped_samples"], log)

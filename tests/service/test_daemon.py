@@ -17,7 +17,7 @@ from replay.formats.mcap import read_mcap
 from service.message import Status
 from service.record import read_estimates, replay_segment
 
-from .daemon_helpers import REPO, DaemonProcess, collect
+from .daemon_helpers import REPO, DaemonProcess, assert_no_sample_lost_but_to_overflow, collect
 
 RATE = 'rate_hz = 500.0\nchip = "mpu9250"\nscenario = "slow-rotation"'
 
@@ -57,7 +57,8 @@ def test_publishes_estimates_answers_queries_and_stops_on_sigterm(tmp_path):
                 break
             time.sleep(0.6)
         assert st["rate_hz"] == pytest.approx(500, rel=0.05), rates
-        assert st["dropped_samples"] == 0 and st["io_errors"] == 0
+        assert st["io_errors"] == 0
+        assert_no_sample_lost_but_to_overflow(st, d.log())
         assert set(st) >= {
             "uptime_s",
             "gyro_bias_rad_s",

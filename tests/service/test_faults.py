@@ -16,7 +16,7 @@ import zmq
 from replay.formats.mcap import read_mcap
 from service.message import Status
 
-from .daemon_helpers import DaemonProcess, collect
+from .daemon_helpers import DaemonProcess, assert_no_sample_lost_but_to_overflow, collect
 
 SENSOR = 'rate_hz = 500.0\nchip = "mpu9250"\nscenario = "slow-rotation"\n'
 
@@ -178,8 +178,10 @@ def test_a_subscriber_that_stops_reading_stalls_nothing(tmp_path):
             stuck.close(linger=0)
             ctx.term()
         assert d.stop()[0] == 0, d.log()
+        log = d.log()
     assert _contiguous(recs) and len(recs) > 1300  # the reading subscriber got everything
-    assert st["rate_hz"] == pytest.approx(500, rel=0.05) and st["dropped_samples"] == 0
+    assert st["rate_hz"] == pytest.approx(500, rel=0.05)
+    assert_no_sample_lost_but_to_overflow(st, log)
     sent = len(recs) / 5 + len(statuses)  # 100 messages/s of 5 samples, statuses 4/s
     assert got < 0.8 * sent  # the stuck one lost messages instead of holding anything up
     assert st["read_to_publish_us"]["median"] < 5000
