@@ -24,17 +24,51 @@ import sys
 
 __all__ = ["main"]
 
+# Building the parser imports nothing heavy: `orient --help` and `orient status` start about as
+# fast as Python with NumPy, and each subcommand imports what it uses in its `_run_X`. What a
+# parser needs from a heavy module (the scenario names live beside the simulator, which imports the
+# estimator and its compiled kernels) is read only when that subcommand's arguments are checked or
+# its help is printed.
 
-def _add_synth(sub) -> None:
+
+class _Scenarios:
+    """The synthetic scenarios' names, as argparse `choices`, imported on first use."""
+
+    def _names(self) -> list[str]:
+        from replay.synthetic import SCENARIOS
+
+        return sorted(SCENARIOS)
+
+    def __contains__(self, name) -> bool:
+        return name in self._names()
+
+    def __iter__(self):
+        return iter(self._names())
+
+
+def _scenarios_epilog() -> str:
     from replay.synthetic import SCENARIOS
 
+    return "scenarios: " + "; ".join(f"{k}: {v}" for k, v in SCENARIOS.items())
+
+
+class _Parser(argparse.ArgumentParser):
+    """A subcommand's parser whose epilog may be a function, called only when help is printed."""
+
+    def format_help(self) -> str:
+        if callable(self.epilog):
+            self.epilog = self.epilog()
+        return super().format_help()
+
+
+def _add_synth(sub) -> None:
     p = sub.add_parser(
         "synth",
         help="write a synthetic recording with exact ground truth",
         description="Write a synthetic IMU recording (CSV: t, gyr_*, acc_*, mag_*, truth q_*).",
-        epilog="scenarios: " + "; ".join(f"{k}: {v}" for k, v in SCENARIOS.items()),
+        epilog=_scenarios_epilog,
     )
-    p.add_argument("scenario", choices=sorted(SCENARIOS), metavar="SCENARIO")
+    p.add_argument("scenario", choices=_Scenarios(), metavar="SCENARIO")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, help="output file (.csv)")
     p.add_argument("--duration", type=float, default=None, help="seconds (scenario default)")
@@ -237,8 +271,6 @@ def _run_replay(args) -> int:
 
 
 def _add_demo(sub) -> None:
-    from replay.synthetic import SCENARIOS
-
     p = sub.add_parser(
         "demo",
         help="the estimator live on a simulated IMU (no hardware)",
@@ -249,7 +281,7 @@ def _add_demo(sub) -> None:
         "scenario",
         nargs="?",
         default="slow-rotation",
-        choices=sorted(SCENARIOS),
+        choices=_Scenarios(),
         metavar="SCENARIO",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -267,7 +299,6 @@ def _run_demo(args) -> int:
 
 
 def _add_daemon(sub) -> None:
-    from replay.synthetic import SCENARIOS
     from service.config import I2C_CHIPS
 
     p = sub.add_parser(
@@ -282,7 +313,7 @@ def _add_daemon(sub) -> None:
     p.add_argument(
         "--simulate", action="store_true", help="an emulated chip instead of the configured sensor"
     )
-    p.add_argument("--scenario", choices=sorted(SCENARIOS), metavar="NAME", help="simulated motion")
+    p.add_argument("--scenario", choices=_Scenarios(), metavar="NAME", help="simulated motion")
     p.add_argument("--seed", type=int, help="simulated scenario's seed")
     p.add_argument("--chip", choices=sorted(I2C_CHIPS), help="simulated chip (default mpu6050)")
     p.add_argument("--rate", type=float, metavar="HZ", help="sensor output data rate, Hz")
@@ -421,7 +452,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="orient", description="IMU orientation: estimate, replay, simulate."
     )
     parser.add_argument("--version", action="version", version=f"orient {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=_Parser
+    )
     _add_demo(sub)
     _add_synth(sub)
     _add_replay(sub)
@@ -465,7 +498,31 @@ def _stop_quietly_while_starting() -> None:
 def main(argv: list[str] | None = None) -> int:
     if (sys.argv[1:] if argv is None else argv)[:1] == ["daemon"]:
         _stop_quietly_while_starting()
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except KeyboardInterrupt:
+        return 130
+    if argv is None and args.command == "daemon":  # the program itself, not a caller's main([...])
+        _exit_now(_run_guarded(args))
+    return _run_guarded(args)
+
+
+def _exit_now(code: int) -> None:
+    """End the daemon's process once it has stopped: everything is closed and flushed by then,
+    and the interpreter's own teardown (freeing the scenario, numba's and LLVM's objects) took
+    3-6 s on a busy machine, which a `systemctl stop` or a Ctrl-C would wait for."""
+    import logging
+
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
+def _run_guarded(args) -> int:
     try:
         return args.run(args)
     except (ValueError, OSError) as exc:
@@ -488,8 +545,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"orient {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return 130
+    except KeyboardInterrupt:  # the daemon's Ctrl-C is its normal stop, at any moment
+        return 0 if args.command == "daemon" else 130
 
 
 if __name__ == "__main__":

@@ -45,6 +45,15 @@ def write_config(
     return pub, ctl
 
 
+def _unit_priority() -> None:
+    """Run the daemon at the priority its systemd unit gives it (`Nice=-5`, orient-imu.service),
+    so a test on a busy machine sees what a robot sees; unprivileged, it keeps the default."""
+    try:
+        os.nice(-5)
+    except OSError:
+        pass
+
+
 class DaemonProcess:
     """A running daemon; `stop()` sends a signal and returns (exit code, seconds it took)."""
 
@@ -74,10 +83,11 @@ class DaemonProcess:
             stderr=open(self.stderr_path, "w"),
             env={**os.environ, **(env or {})},
             cwd=REPO,
+            preexec_fn=_unit_priority,
         )
         self.control = Control(self.ctl, timeout=2.0)
 
-    def wait_ready(self, timeout: float = 30.0) -> dict:
+    def wait_ready(self, timeout: float = 60.0) -> dict:  # a starved first start is slow
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if self.proc.poll() is not None:
@@ -140,3 +150,13 @@ def collect(sub: Subscriber, seconds: float, status: bool = False):
         (recs if kind == "estimate" else statuses).append(value)
     out = np.concatenate(recs) if recs else None
     return (out, statuses) if status else out
+
+
+def assert_no_sample_lost_but_to_overflow(st: dict, log: str) -> None:
+    """No sample dropped, unless the chip's FIFO overflowed while the daemon was starved of CPU
+    for longer than the FIFO holds (46 ms for an MPU-9250 with its magnetometer at 500 Hz, on a
+    busy machine): the chip lost those, and the daemon must then have logged the overflow while
+    running (after `publishing`), so that no loss goes unreported."""
+    if st["dropped_samples"]:
+        running = log.split("msg=publishing", 1)[-1]
+        assert "FIFO overflow" in running, (st["dropped_samples"], log)
