@@ -8,9 +8,11 @@ import numpy as np
 
 from ._layout import (
     FLAG_ACC_REJECTED,
+    FLAG_BIAS_AT_BOUND,
     FLAG_GAP,
     FLAG_MAG_DISTURBED,
     FLAG_MAG_REJECTED,
+    FLAG_RELEVELED,
     FLAG_SKIPPED,
 )
 
@@ -57,6 +59,17 @@ class OrientationEstimate:
     def gap(self) -> np.ndarray:
         """(N,) bool: a gap longer than max_gap_s ended at this sample."""
         return (self.flags & FLAG_GAP) != 0
+
+    @property
+    def bias_at_bound(self) -> np.ndarray:
+        """(N,) bool: the gyro-bias estimate was held at ±gyro_bias_max_rad_s on some axis (the
+        bound is too tight for this sensor, or the estimate was pushed there by a wrong tilt)."""
+        return (self.flags & FLAG_BIAS_AT_BOUND) != 0
+
+    @property
+    def releveled(self) -> np.ndarray:
+        """(N,) bool: the tilt was reset to the quiet accelerometer's vertical at this sample."""
+        return (self.flags & FLAG_RELEVELED) != 0
 
     def __len__(self) -> int:
         return self.quat.shape[0]

@@ -32,9 +32,11 @@ from numba import njit
 
 from ._layout import (
     FLAG_ACC_REJECTED,
+    FLAG_BIAS_AT_BOUND,
     FLAG_GAP,
     FLAG_MAG_DISTURBED,
     FLAG_MAG_REJECTED,
+    FLAG_RELEVELED,
     FLAG_SKIPPED,
     NX,
     P_ACC_BIAS_INIT,
@@ -72,6 +74,9 @@ from ._layout import (
     P_POS_STD,
     P_POS_TAU,
     P_PREDICT_AHEAD,
+    P_RELEVEL_GATE,
+    P_RELEVEL_MIN_ANGLE,
+    P_RELEVEL_T,
     P_REST_ACC_TH,
     P_REST_BIAS_FLOOR,
     P_REST_GYR_TH,
@@ -89,6 +94,7 @@ from ._layout import (
     S_AW,
     S_B,
     S_BA,
+    S_BCLIP_T,
     S_BT,
     S_DTC,
     S_FLAGS,
@@ -118,12 +124,14 @@ from ._layout import (
     S_MS,
     S_MUND_T,
     S_NGAP,
+    S_NRELEVEL,
     S_NSKIP_A,
     S_NSKIP_G,
     S_NSKIP_M,
     S_P,
     S_PP,
     S_Q,
+    S_RELEVEL_T,
     S_REST,
     S_REST_T,
     S_ROT,
@@ -682,10 +690,16 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
     s[S_Q + 2] = q[2]
     s[S_Q + 3] = q[3]
     bmax = p[P_BIAS_MAX]
+    at_bound = False
     for k in range(3):
         b_new = max(-bmax, min(bmax, s[S_B + k] + x[X_B + k]))
         x[X_B + k] = b_new - s[S_B + k]
         s[S_B + k] = b_new
+        at_bound |= abs(b_new) >= bmax
+    if at_bound:
+        # a bias held at its bound is wrong by the excess: counted and flagged, never silent
+        flags |= FLAG_BIAS_AT_BOUND
+        s[S_BCLIP_T] += T
     s[S_V] += x[X_V]
     s[S_V + 1] += x[X_V + 1]
     s[S_PP] += x[X_P]
@@ -708,8 +722,86 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
     _store_std(s)
     if want_rec:
         _rec_end(s, rec, rec_n, x, nx)
+    if _relevel(s, p, T, nx):
+        flags |= FLAG_RELEVELED
+        _store_std(s)
+        rec_n[1] = 1  # the nominal tilt jumped: the smoother does not smooth across it
     s[S_FLAGS] = flags
     _reset_block(s)
+
+
+@njit(cache=True)
+def _relevel(s, p, T, nx):
+    """Recovery from a large error: reset the tilt to a quiet accelerometer's vertical.
+
+    T: the block's duration, s. The gravity information reaches the tilt through linearised velocity/position priors, whose
+    pull vanishes (upside down: reverses) for large errors, so an estimate far off can stay there
+    with a small covariance. While at rest, the low-passed accelerometer (body frame, less its
+    bias estimate) gives the vertical directly; its angle from the estimated one is tested against
+    the filter's tilt variance plus the low-pass's noise (Mahalanobis², 2 dof). Once the sensor
+    has been quiet (below the rest thresholds) and beyond relevel_gate and relevel_min_angle_rad
+    for relevel_time_s (about the low-pass's settling), the attitude is rotated about a
+    horizontal axis onto it (heading kept), the attitude covariance re-opened to the initial
+    prior, and the velocity/position states (integrated with the wrong tilt) restarted.
+    Returns True if it re-levelled.
+    """
+    if s[S_REST_T] <= 0.0:
+        # not quiet (below the rest thresholds); full rest (rest_min_time_s) is not waited for
+        s[S_RELEVEL_T] = 0.0
+        return False
+    a0 = s[S_ALP] - s[S_BA]
+    a1 = s[S_ALP + 1] - s[S_BA + 1]
+    a2 = s[S_ALP + 2] - s[S_BA + 2]
+    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    if not na > 0.0:
+        return False
+    r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    v0 = (r[0] * a0 + r[1] * a1 + r[2] * a2) / na
+    v1 = (r[3] * a0 + r[4] * a1 + r[5] * a2) / na
+    v2 = (r[6] * a0 + r[7] * a1 + r[8] * a2) / na
+    ang = math.acos(max(-1.0, min(1.0, v2)))
+    # per-axis variance of the tilt: the filter's, plus the low-passed accelerometer's noise
+    var = 0.5 * (s[_pidx(0, 0)] + s[_pidx(1, 1)])
+    var += p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]) / (na * na)
+    if ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var:
+        s[S_RELEVEL_T] += T
+    else:
+        s[S_RELEVEL_T] = 0.0
+    # quiet long enough for the low-pass to have settled, and disagreeing as long
+    if s[S_RELEVEL_T] < p[P_RELEVEL_T] or s[S_REST_T] < p[P_RELEVEL_T]:
+        return False
+    # rotate the measured up v onto +z: axis v × e_z = (v1, −v0, 0), horizontal
+    hn = math.sqrt(v0 * v0 + v1 * v1)
+    ux = 1.0
+    uy = 0.0
+    if hn > 1e-12:
+        ux = v1 / hn
+        uy = -v0 / hn
+    sh = math.sin(0.5 * ang)
+    q = qmul(math.cos(0.5 * ang), ux * sh, uy * sh, 0.0, s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    q = qnormalize(q[0], q[1], q[2], q[3])
+    for k in range(4):
+        s[S_Q + k] = q[k]
+    hv = s[_pidx(2, 2)]
+    for k in (0, 1, 2, X_V, X_V + 1, X_P, X_P + 1):
+        for j in range(NX):
+            s[_pidx(k, j)] = 0.0
+            s[_pidx(j, k)] = 0.0
+    tv = p[P_INIT_TILT_STD] ** 2
+    s[_pidx(0, 0)] = tv
+    s[_pidx(1, 1)] = tv
+    # the heading was integrated through the wrong attitude too
+    s[_pidx(2, 2)] = min(max(hv, p[P_INIT_HEADING_STD] ** 2), p[P_HEADING_VAR_MAX])
+    for k in range(2):
+        s[_pidx(X_V + k, X_V + k)] = p[P_VEL_STD] ** 2
+        s[_pidx(X_P + k, X_P + k)] = p[P_POS_STD] ** 2
+        s[S_V + k] = 0.0
+        s[S_PP + k] = 0.0
+    s[S_KV] = 0.0
+    s[S_KP] = 0.0
+    s[S_RELEVEL_T] = 0.0
+    s[S_NRELEVEL] += 1.0
+    return True
 
 
 @njit(cache=True)
@@ -1047,7 +1139,9 @@ def run(
             r = qrotmat(q0, q1, q2, q3)
             flags |= int(s[S_FLAGS])
         else:
-            flags |= int(s[S_FLAGS]) & (FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED)
+            flags |= int(s[S_FLAGS]) & (
+                FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED | FLAG_BIAS_AT_BOUND
+            )
         _write_q(out_q, i, q0, q1, q2, q3, s, lead)
         out_b[i, 0] = s[S_B]
         out_b[i, 1] = s[S_B + 1]

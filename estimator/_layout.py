@@ -62,7 +62,12 @@ P_MAG_GATE_TURN = 40  # relative heading error per angle turned that the magneto
 P_PREDICT_AHEAD = 41  # s the output orientation is predicted past each sample's timestamp
 P_ADAPT_TAU = 42  # s, time constant of the motion-intensity estimate (0: off)
 P_ADAPT_MAX = 43  # largest factor on the trajectory priors' variance
-NPARAM = 44
+P_RELEVEL_GATE = (
+    44  # Mahalanobis² (2 dof) of the quiet accelerometer's vertical against the estimate
+)
+P_RELEVEL_MIN_ANGLE = 45  # rad: smaller disagreements never re-level
+P_RELEVEL_T = 46  # s the disagreement must last while at rest
+NPARAM = 47
 
 # ---- state vector
 S_Q = 0  # 4: quaternion [w, x, y, z]
@@ -115,7 +120,10 @@ S_MROTH = 79  # rad turned since the last accepted magnetometer update
 S_KV = 80  # velocity-prior variance factor estimated from its innovations
 S_KP = 81  # position-prior variance factor estimated from its innovations
 S_GOOD = 82  # 3: the last valid gyro sample, rad/s (the output prediction holds it over skips)
-S_P = 85  # NX*NX: error covariance, row-major
+S_BCLIP_T = 85  # s the gyro-bias estimate spent at its bound (any axis), since the start
+S_RELEVEL_T = 86  # s the quiet accelerometer has disagreed with the estimate beyond its uncertainty
+S_NRELEVEL = 87  # count of re-levellings
+S_P = 88  # NX*NX: error covariance, row-major
 NSTATE = S_P + NX * NX
 
 # ---- per-sample flag bits
@@ -124,3 +132,8 @@ FLAG_MAG_REJECTED = 2  # heading update skipped (disturbance or gate)
 FLAG_MAG_DISTURBED = 4  # norm/dip check says the field is disturbed
 FLAG_SKIPPED = 8  # this sample had a non-finite or saturated gyro/acc/mag value
 FLAG_GAP = 16  # a gap longer than max_gap_s ended at this sample
+FLAG_BIAS_AT_BOUND = 32  # the gyro-bias estimate is held at ±gyro_bias_max_rad_s on some axis
+FLAG_RELEVELED = 64  # the tilt was reset to the quiet accelerometer's vertical at this sample
+
+# names of the state slots added after version 4 (for validators and migration), in order
+STATE_SLOTS_V5 = ("S_BCLIP_T", "S_RELEVEL_T", "S_NRELEVEL")

@@ -21,7 +21,10 @@ class FilterParams:
         gyro_noise_rad_s_sqrt_hz: gyro white noise density.
         gyro_bias_rw_rad_s_sqrt_s: gyro bias random walk.
         gyro_bias_init_std_rad_s: prior 1σ of the initial bias.
-        gyro_bias_max_rad_s: the bias estimate is clipped to ±this per axis.
+        gyro_bias_max_rad_s: the bias estimate is clipped to ±this per axis: a property of the
+            sensor (its datasheet's zero-rate offset over temperature, or the configuration);
+            the default, 10 °/s, covers the MEMS gyros we know uncalibrated (EuRoC's ADIS16448
+            has 4.5 °/s on z). Time spent at the bound is counted and flagged, never silent.
         gyro_turn_noise_rad_sqrt_rad: attitude random walk per √(rad turned), from gyro scale and
             misalignment errors (≈ relative error × 1 rad).
         gyro_scale_std_fraction, gyro_scale_tau_s: 1σ of the residual gyro scale error and its
@@ -49,6 +52,14 @@ class FilterParams:
         motion_adapt_max: the largest factor on those variances (16: σ up to 4x).
         zupt_velocity_std_m_s: 1σ of the zero-velocity update while at rest.
         acc_gate: Mahalanobis² beyond which the velocity-prior update is down-weighted.
+    Re-levelling (recovery from a large error)
+        relevel_gate: Mahalanobis² (2 dof) of the angle between the estimated vertical and the
+            low-passed accelerometer's, against the filter's tilt variance plus the low-pass's
+            noise, beyond which a quiet sensor counts as disagreeing.
+        relevel_min_angle_rad: disagreements below this angle never count (an accelerometer's
+            uncalibrated bias is of this order; the gravity updates close such gaps themselves).
+        relevel_time_s: how long the disagreement must last while at rest before the tilt is
+            reset to the accelerometer's vertical (heading kept) and its covariance re-opened.
     Rest detection
         rest_filter_tau_s, rest_gyr_th_rad_s, rest_acc_th_m_s2, rest_min_time_s;
         rest_bias_floor_rad_s: floor of the zero-rate update's 1σ.
@@ -85,7 +96,7 @@ class FilterParams:
     gyro_noise_rad_s_sqrt_hz: float = 0.007 * _DEG
     gyro_bias_rw_rad_s_sqrt_s: float = 0.0005 * _DEG
     gyro_bias_init_std_rad_s: float = 0.5 * _DEG
-    gyro_bias_max_rad_s: float = 3.0 * _DEG
+    gyro_bias_max_rad_s: float = 10.0 * _DEG
     gyro_turn_noise_rad_sqrt_rad: float = 0.002
     gyro_scale_std_fraction: float = 0.0
     gyro_scale_tau_s: float = 1.0
@@ -127,6 +138,9 @@ class FilterParams:
     predict_ahead_s: float = 0.0
     motion_adapt_tau_s: float = 5.0
     motion_adapt_max: float = 16.0
+    relevel_gate: float = 25.0
+    relevel_min_angle_rad: float = 1.5 * _DEG
+    relevel_time_s: float = 0.5
 
     def __post_init__(self) -> None:
         positive = {
@@ -146,6 +160,7 @@ class FilterParams:
             "zupt_velocity_std_m_s",
             "mag_heading_std_rad",
             "motion_adapt_max",
+            "relevel_gate",
         }
         for f in fields(self):
             v = getattr(self, f.name)
@@ -219,6 +234,9 @@ class FilterParams:
         p[L.P_PREDICT_AHEAD] = self.predict_ahead_s
         p[L.P_ADAPT_TAU] = self.motion_adapt_tau_s
         p[L.P_ADAPT_MAX] = self.motion_adapt_max
+        p[L.P_RELEVEL_GATE] = self.relevel_gate
+        p[L.P_RELEVEL_MIN_ANGLE] = self.relevel_min_angle_rad
+        p[L.P_RELEVEL_T] = self.relevel_time_s
         return p
 
 

@@ -11,9 +11,10 @@ from ._estimate import OrientationEstimate
 from ._kernel import run as _run
 from ._params import FilterParams, make_params
 
-_STATE_VERSION = 4
-# where the covariance started in older state vectors (restored by migration: new slots start at 0)
-_OLD_S_P = {2: 76, 3: 80}
+_STATE_VERSION = 5
+# where the covariance started in older state vectors (restored by migration: new slots start at 0;
+# version 5 added L.STATE_SLOTS_V5)
+_OLD_S_P = {2: 76, 3: 80, 4: 85}
 
 
 def check_inputs(t, gyr, acc, mag):
@@ -163,15 +164,32 @@ class OrientationFilter:
         return self._s[L.S_P :].reshape(L.NX, L.NX).copy()
 
     @property
-    def counts(self) -> dict[str, int]:
-        """Numbers of skipped gyro/acc/mag samples and of gaps so far."""
+    def counts(self) -> dict[str, int | float]:
+        """Numbers of skipped gyro/acc/mag samples, of gaps and of re-levellings so far, and the
+        seconds the gyro-bias estimate spent at its bound (`bias_at_bound_s`; nonzero: the
+        bound `gyro_bias_max_rad_s` is too tight for this sensor)."""
         s = self._s
         return {
             "skipped_gyr": int(s[L.S_NSKIP_G]),
             "skipped_acc": int(s[L.S_NSKIP_A]),
             "skipped_mag": int(s[L.S_NSKIP_M]),
             "gaps": int(s[L.S_NGAP]),
+            "relevels": int(s[L.S_NRELEVEL]),
+            "bias_at_bound_s": round(float(s[L.S_BCLIP_T]), 3),
         }
+
+    @property
+    def bias_at_bound_s(self) -> float:
+        """Seconds the gyro-bias estimate has spent at ±gyro_bias_max_rad_s (any axis) so far.
+
+        Nonzero means the bound is too tight for this sensor (the estimate is wrong by the
+        excess): raise `gyro_bias_max_rad_s` to the datasheet's zero-rate offset, or calibrate."""
+        return float(self._s[L.S_BCLIP_T])
+
+    @property
+    def bias_at_bound(self) -> np.ndarray:
+        """(3,) bool: the axes whose bias estimate is at its bound now."""
+        return np.abs(self._s[L.S_B : L.S_B + 3]) >= self.params.gyro_bias_max_rad_s
 
     @property
     def state(self) -> dict[str, Any]:

@@ -295,7 +295,14 @@ def test_non_finite_and_saturated_samples_are_skipped_and_counted():
     mag[400, 0] = np.nan
     f = OrientationFilter()
     out = f.update(sig["t"], gyr, acc, mag)
-    assert f.counts == {"skipped_gyr": 1, "skipped_acc": 2, "skipped_mag": 1, "gaps": 0}
+    assert f.counts == {
+        "skipped_gyr": 1,
+        "skipped_acc": 2,
+        "skipped_mag": 1,
+        "gaps": 0,
+        "relevels": 0,
+        "bias_at_bound_s": 0.0,
+    }
     assert out.skipped.sum() == 4
     assert np.all(np.isfinite(out.quat)) and np.all(np.isfinite(out.gyro_bias))
     ref = OrientationFilter().update(sig["t"], sig["gyr"], sig["acc"], sig["mag"])
