@@ -130,6 +130,7 @@ from ._layout import (
     S_NSKIP_M,
     S_P,
     S_PP,
+    S_QBEYOND,
     S_Q,
     S_RELEVEL_T,
     S_REST,
@@ -248,6 +249,7 @@ def _reset_block(s):
     s[S_ROT] = 0.0
     s[S_ROT2] = 0.0
     s[S_MN] = 0.0
+    s[S_QBEYOND] = 0.0
 
 
 @njit(cache=True)
@@ -696,6 +698,9 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
         x[X_B + k] = b_new - s[S_B + k]
         s[S_B + k] = b_new
         at_bound |= abs(b_new) >= bmax
+    # quiet, but turning steadily faster than the bound: a bias beyond the bound (or a steady
+    # rotation the gyro alone cannot tell from one); not estimated, but not silent either
+    at_bound |= s[S_QBEYOND] > 0.0
     if at_bound:
         # a bias held at its bound is wrong by the excess: counted and flagged, never silent
         flags |= FLAG_BIAS_AT_BOUND
@@ -1105,9 +1110,12 @@ def run(
             s[S_ALP + 1] = m1
             s[S_ALP + 2] = m2
             da = (fx - m0) ** 2 + (fy - m1) ** 2 + (fz - m2) ** 2
-            if dg >= th_g2 or da >= th_a2 or abs(l0) > bmax or abs(l1) > bmax or abs(l2) > bmax:
+            beyond = abs(l0) > bmax or abs(l1) > bmax or abs(l2) > bmax
+            if dg >= th_g2 or da >= th_a2 or beyond:
                 s[S_REST_T] = 0.0
                 s[S_REST] = 0.0
+                if beyond and dg < th_g2 and da < th_a2:
+                    s[S_QBEYOND] = 1.0
             else:
                 # dt_int, not dt: the time across a gap was not seen to be still
                 s[S_REST_T] += dt_int

@@ -123,7 +123,8 @@ S_GOOD = 82  # 3: the last valid gyro sample, rad/s (the output prediction holds
 S_BCLIP_T = 85  # s the gyro-bias estimate spent at its bound (any axis), since the start
 S_RELEVEL_T = 86  # s the quiet accelerometer has disagreed with the estimate beyond its uncertainty
 S_NRELEVEL = 87  # count of re-levellings
-S_P = 88  # NX*NX: error covariance, row-major
+S_QBEYOND = 88  # 1 if in this block the sensor was quiet but its low-passed rate beyond the bias bound
+S_P = 89  # NX*NX: error covariance, row-major
 NSTATE = S_P + NX * NX
 
 # ---- per-sample flag bits
@@ -136,4 +137,4 @@ FLAG_BIAS_AT_BOUND = 32  # the gyro-bias estimate is held at ±gyro_bias_max_rad
 FLAG_RELEVELED = 64  # the tilt was reset to the quiet accelerometer's vertical at this sample
 
 # names of the state slots added after version 4 (for validators and migration), in order
-STATE_SLOTS_V5 = ("S_BCLIP_T", "S_RELEVEL_T", "S_NRELEVEL")
+STATE_SLOTS_V5 = ("S_BCLIP_T", "S_RELEVEL_T", "S_NRELEVEL", "S_QBEYOND")

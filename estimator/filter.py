@@ -187,11 +187,6 @@ class OrientationFilter:
         return float(self._s[L.S_BCLIP_T])
 
     @property
-    def bias_at_bound(self) -> np.ndarray:
-        """(3,) bool: the axes whose bias estimate is at its bound now."""
-        return np.abs(self._s[L.S_B : L.S_B + 3]) >= self.params.gyro_bias_max_rad_s
-
-    @property
     def state(self) -> dict[str, Any]:
         """Everything that changes, as plain data (JSON-serialisable)."""
         return {

@@ -148,6 +148,8 @@ class LogReplay:
     # with a reference; None without one (or when it cannot be told: too little motion)
     gyro_delay_s: float | None = None
     predict_ahead_s: float | None = None  # the filter setting that compensates gyro_delay_s
+    bias_at_bound: int = 0  # samples whose gyro-bias estimate was held at gyro_bias_max_rad_s
+    relevels: int = 0  # times the tilt was reset to a quiet accelerometer's vertical
 
     @property
     def samples_per_s(self) -> float:
@@ -221,7 +223,7 @@ def replay_log(
     kept = 0
     traces: list[Trace] = []
     notes: list[str] = []
-    n = rest = skipped = 0
+    n = rest = skipped = at_bound = relevels = 0
     t_first = t_last = None
     truth = has_mag = heading_free = False
     est = None
@@ -283,6 +285,8 @@ def replay_log(
                 n += len(chunk)
                 rest += int(est.rest.sum())
                 skipped += int(est.skipped.sum())
+                at_bound += int(est.bias_at_bound.sum())
+                relevels += int(est.releveled.sum())
                 bar.update(task, completed=n)
     finally:
         try:
@@ -292,6 +296,12 @@ def replay_log(
             if writer is not None:
                 writer.close()
     notes += [str(w.message) for w in caught if issubclass(w.category, UserWarning)]
+    if at_bound:
+        bound = f.params.gyro_bias_max_rad_s
+        notes.append(
+            f"the gyro-bias estimate was held at its bound (±{np.rad2deg(bound):.3g} °/s) on "
+            f"{at_bound:,} samples: the sensor's bias is larger; raise gyro_bias_max_rad_s"
+        )
     if est is None:
         raise ValueError(f"{path}: no samples")
     elapsed = time.perf_counter() - start  # the replay's own time, without the delay fit
@@ -303,7 +313,8 @@ def replay_log(
         samples=n,
         duration_s=float(t_last - t_first),
         elapsed_s=elapsed,
-        errors_deg=_scored(scores.result(), heading_free) if truth else None,
+        # without a magnetometer the heading is unobservable: its error means nothing
+        errors_deg=_scored(scores.result(), heading_free or not has_mag) if truth else None,
         final_bias=est.gyro_bias[-1],
         final_std=est.attitude_std[-1],
         rest_fraction=rest / n,
@@ -311,6 +322,8 @@ def replay_log(
         has_mag=has_mag,
         notes=sorted(set(notes)),
         trace=Trace.join(traces),
+        bias_at_bound=at_bound,
+        relevels=relevels,
     )
 
 
@@ -362,8 +375,21 @@ def print_summary(replay: LogReplay, title: str = "", console: Console | None = 
     table.add_row("magnetometer", "used" if replay.has_mag else "none (6D)")
     bias = np.rad2deg(replay.final_bias)
     table.add_row("final gyro bias °/s", np.array2string(bias, precision=3, suppress_small=True))
+    if replay.bias_at_bound:
+        table.add_row(
+            "[bold red]gyro bias at its bound",
+            f"{100 * replay.bias_at_bound / max(replay.samples, 1):.0f} % of samples: raise "
+            "gyro_bias_max_rad_s to the sensor's zero-rate offset, or calibrate",
+        )
     std = np.rad2deg(replay.final_std)
     table.add_row("final attitude 1σ °", np.array2string(std, precision=3, suppress_small=True))
+    if not replay.has_mag:
+        table.add_row("heading", "unobservable without a magnetometer (6D): inclination only")
+    if replay.relevels:
+        table.add_row(
+            "re-levelled",
+            f"{replay.relevels} time(s): the quiet accelerometer disagreed with the tilt",
+        )
     table.add_row("at rest", f"{100 * replay.rest_fraction:.0f} % of samples")
     if replay.skipped:
         table.add_row("skipped samples", f"{replay.skipped:,} (non-finite or saturated)")

@@ -1,0 +1,135 @@
+"""The filter on sensors unlike BROAD's (issue 12): a large gyro bias, recovery from a large error.
+
+Truth comes from the synthetic generator (exact orientation and bias) or from the construction
+of the signal (a still sensor's accelerometer gives its vertical); rotations checked with scipy.
+"""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+from rich.console import Console
+from scipy.spatial.transform import Rotation
+
+from estimator import OrientationFilter, smooth
+from replay import formats, synthetic
+from replay.runner import print_summary, replay_log
+
+DEG = np.pi / 180.0
+FS = 200.0
+# EuRoC's ADIS16448 measured about 4.5 °/s on z (../shared/data/real/README.md)
+LARGE_BIAS = np.array([1.0, -2.0, 4.5]) * DEG
+
+
+def _with_bias(rec, bias):
+    rec.gyr = rec.gyr + bias
+    rec.gyro_bias = rec.gyro_bias + bias
+    return rec
+
+
+def _up_body(quat):
+    """The world's +z seen in the body frame, through scipy (scalar-last)."""
+    return Rotation.from_quat(quat[:, [1, 2, 3, 0]]).inv().apply([0.0, 0.0, 1.0])
+
+
+def _inclination_deg(q_est, q_ref):
+    return np.rad2deg(np.arccos(np.clip(np.sum(_up_body(q_est) * _up_body(q_ref), 1), -1, 1)))
+
+
+def test_large_bias_on_a_still_sensor_is_found_at_the_defaults():
+    rec = _with_bias(synthetic.generate("static", seed=4, duration_s=40.0), LARGE_BIAS)
+    f = OrientationFilter()
+    est = f.update(rec.t, rec.gyr, rec.acc)
+    after = rec.t >= 30.0
+    assert np.all(np.abs(est.gyro_bias[after] - rec.gyro_bias[after]) < 0.05 * DEG)
+    assert np.all(_inclination_deg(est.quat[after], rec.quat[after]) < 0.5)
+    assert f.counts["bias_at_bound_s"] == 0 and not est.bias_at_bound.any()
+
+
+def test_large_bias_in_motion_keeps_the_tilt():
+    rec = _with_bias(synthetic.generate("slow-rotation", seed=2, duration_s=60.0), LARGE_BIAS)
+    for est in (OrientationFilter().update(rec.t, rec.gyr, rec.acc), smooth(rec.t, rec.gyr, rec.acc)):
+        incl = _inclination_deg(est.quat, rec.quat)
+        assert np.sqrt(np.mean(incl[rec.t > 10.0] ** 2)) < 2.0
+        assert not est.bias_at_bound.any()
+
+
+def test_a_bias_beyond_its_bound_is_flagged_counted_and_summarised(tmp_path):
+    rec = _with_bias(synthetic.generate("static", seed=4, duration_s=20.0), LARGE_BIAS)
+    tight = {"gyro_bias_max_rad_s": 3.0 * DEG}
+    f = OrientationFilter(**tight)
+    est = f.update(rec.t, rec.gyr, rec.acc)
+    assert est.bias_at_bound[-1] and est.bias_at_bound.mean() > 0.5
+    assert f.counts["bias_at_bound_s"] > 10.0
+    # the replay's summary and notes say so
+    path = tmp_path / "biased.csv"
+    formats.write(path, rec)
+    out = replay_log(str(path), params=tight, progress=False, threads=False)
+    assert out.bias_at_bound > 0.5 * out.samples
+    assert any("raise gyro_bias_max_rad_s" in n for n in out.notes)
+    buf = io.StringIO()
+    print_summary(out, console=Console(file=buf, width=200))
+    assert "gyro bias at its bound" in buf.getvalue()
+    # at the defaults (10 °/s) the same log is fine and says nothing
+    fine = replay_log(str(path), progress=False, threads=False)
+    assert fine.bias_at_bound == 0 and not any("bound" in n for n in fine.notes)
+
+
+def _wrong_then_still(angle_deg, seed=0):
+    """3 s of a still sensor at `angle_deg` from the final pose about a horizontal axis, then 10 s
+    still at the final pose; the gyro sees no rotation between (the filter starts far off)."""
+    rng = np.random.default_rng(seed)
+    axis = np.array([1.0, 0.3, 0.0]) / np.linalg.norm([1.0, 0.3, 0.0])
+    q_wrong = Rotation.from_rotvec(np.deg2rad(angle_deg) * axis)
+    q_final = Rotation.from_rotvec([0.05, -0.02, 0.3])
+    bias = np.array([0.3, -0.2, 0.4]) * DEG
+    parts = []
+    for q, dur in ((q_wrong, 3.0), (q_final, 10.0)):
+        n = int(dur * FS)
+        f = q.inv().apply([0.0, 0.0, 9.81])
+        acc = f + rng.normal(0, 150e-6 * 9.81 * np.sqrt(FS), (n, 3))
+        gyr = bias + rng.normal(0, 0.01 * DEG * np.sqrt(FS), (n, 3))
+        parts.append((gyr, acc))
+    gyr = np.vstack([p[0] for p in parts])
+    acc = np.vstack([p[1] for p in parts])
+    return np.arange(len(gyr)) / FS, gyr, acc, q_final.inv().apply([0.0, 0.0, 1.0])
+
+
+@pytest.mark.parametrize("angle_deg", [60.0, 164.0, 180.0])
+def test_a_quiet_sensor_is_relevelled_within_3_s(angle_deg):
+    t, gyr, acc, up_true = _wrong_then_still(angle_deg)
+    f = OrientationFilter()
+    for est in (f.update(t, gyr, acc), smooth(t, gyr, acc)):
+        err = np.rad2deg(np.arccos(np.clip(_up_body(est.quat) @ up_true, -1, 1)))
+        quiet_from = 3.0
+        assert err[t < quiet_from].min() > 0.8 * angle_deg - 5  # it was really wrong
+        assert np.all(err[t >= quiet_from + 3.0] < 2.0)
+        assert est.releveled.sum() == 1
+    assert f.counts["relevels"] == 1
+
+
+@pytest.mark.parametrize("scenario", ["static", "slow-rotation", "translation", "vibration"])
+def test_no_relevel_when_the_estimate_is_right(scenario):
+    rec = synthetic.generate(scenario, seed=1, duration_s=40.0)
+    f = OrientationFilter()
+    est = f.update(rec.t, rec.gyr, rec.acc, rec.mag)
+    assert f.counts["relevels"] == 0 and not est.releveled.any()
+
+
+def test_state_of_version_4_migrates():
+    rec = synthetic.generate("static", seed=1, duration_s=5.0)
+    f = OrientationFilter()
+    f.update(rec.t[:500], rec.gyr[:500], rec.acc[:500])
+    from estimator import _layout as L
+
+    state = f.state
+    vec = state["vector"]
+    # a version-4 vector: no slots STATE_SLOTS_V5 before the covariance
+    old = {**state, "version": 4, "vector": vec[: L.S_BCLIP_T] + vec[L.S_P :]}
+    g = OrientationFilter.from_state(old)
+    assert g.counts["relevels"] == 0 and g.counts["bias_at_bound_s"] == 0
+    np.testing.assert_array_equal(g.quat, f.quat)
+    np.testing.assert_array_equal(g.covariance, f.covariance)
+    assert len(L.STATE_SLOTS_V5) == L.S_P - L.S_BCLIP_T
