@@ -123,7 +123,9 @@ S_GOOD = 82  # 3: the last valid gyro sample, rad/s (the output prediction holds
 S_BCLIP_T = 85  # s the gyro-bias estimate spent at its bound (any axis), since the start
 S_RELEVEL_T = 86  # s the quiet accelerometer has disagreed with the estimate beyond its uncertainty
 S_NRELEVEL = 87  # count of re-levellings
-S_QBEYOND = 88  # 1 if in this block the sensor was quiet but its low-passed rate beyond the bias bound
+S_QBEYOND = (
+    88  # 1 if in this block the sensor was quiet but its low-passed rate beyond the bias bound
+)
 S_P = 89  # NX*NX: error covariance, row-major
 NSTATE = S_P + NX * NX
 

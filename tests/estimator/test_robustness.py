@@ -50,7 +50,10 @@ def test_large_bias_on_a_still_sensor_is_found_at_the_defaults():
 
 def test_large_bias_in_motion_keeps_the_tilt():
     rec = _with_bias(synthetic.generate("slow-rotation", seed=2, duration_s=60.0), LARGE_BIAS)
-    for est in (OrientationFilter().update(rec.t, rec.gyr, rec.acc), smooth(rec.t, rec.gyr, rec.acc)):
+    for est in (
+        OrientationFilter().update(rec.t, rec.gyr, rec.acc),
+        smooth(rec.t, rec.gyr, rec.acc),
+    ):
         incl = _inclination_deg(est.quat, rec.quat)
         assert np.sqrt(np.mean(incl[rec.t > 10.0] ** 2)) < 2.0
         assert not est.bias_at_bound.any()
