@@ -63,6 +63,32 @@ class SimulatedSource:
         return rotation.multiply(q, self._to_body)
 
 
+def there_and_back(rec):
+    """The recording followed by its time reversal, so that looping it never jumps.
+
+    Played backwards, a motion passes through the same orientations with the rate negated, and
+    the same specific force (a second derivative) and field: the reversed gyro reads
+    -(gyr - bias) + bias = 2 bias - gyr, the accelerometer and magnetometer what they read. The
+    loop's last sample is its first, so the wrapped world is continuous in its truth (the rate
+    changes sign at the turning point, as a real back-and-forth motion's does).
+    """
+    from replay.recording import Recording
+
+    back = slice(-2, None, -1)  # every sample but the last, newest first
+    t_back = 2.0 * rec.t[-1] - rec.t[back]
+    bias = rec.gyro_bias if rec.gyro_bias is not None else np.zeros_like(rec.gyr)
+    joined = {
+        "gyr": np.vstack([rec.gyr, 2.0 * bias[back] - rec.gyr[back]]),
+        "acc": np.vstack([rec.acc, rec.acc[back]]),
+        "mag": None if rec.mag is None else np.vstack([rec.mag, rec.mag[back]]),
+        "quat": None if rec.quat is None else np.vstack([rec.quat, rec.quat[back]]),
+        "gyro_bias": None if rec.gyro_bias is None else np.vstack([bias, bias[back]]),
+    }
+    return Recording(
+        t=np.concatenate([rec.t, t_back]), rate_hz=rec.rate_hz, meta=dict(rec.meta), **joined
+    )
+
+
 def build_simulated(cfg: SensorConfig, mounting=None):
     """(driver, SimulatedSource) for a simulated sensor, started now."""
     import drivers.emulated as emu
@@ -79,7 +105,7 @@ def build_simulated(cfg: SensorConfig, mounting=None):
         raise ValueError(
             f"no emulator for chip {cfg.chip!r} yet; simulated chips: {', '.join(have)}"
         )
-    rec = synthetic.generate(cfg.scenario, seed=cfg.seed, duration_s=cfg.duration_s)
+    rec = there_and_back(synthetic.generate(cfg.scenario, seed=cfg.seed, duration_s=cfg.duration_s))
     clock = WallClock()
     t0_s = clock.monotonic_ns() * 1e-9
     motion = emu.Motion(rec.t - rec.t[0] + t0_s, rec.gyr, rec.acc, rec.mag, wrap=True)
