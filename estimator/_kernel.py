@@ -79,8 +79,11 @@ from ._layout import (
     P_RELEVEL_T,
     P_REST_ACC_TH,
     P_REST_BIAS_FLOOR,
+    P_REST_DIR_TH,
     P_REST_GYR_TH,
     P_REST_MIN_T,
+    P_REST_NOISE_FACTOR,
+    P_REST_NOISE_TAU,
     P_REST_TAU,
     P_UPDATE_PERIOD,
     P_VEL_STD,
@@ -89,18 +92,24 @@ from ._layout import (
     S_A,
     S_A2,
     S_ALP,
+    S_ALP0,
     S_ALPHA,
     S_AN,
+    S_AN2,
+    S_APREV,
     S_AW,
     S_B,
     S_BA,
     S_BCLIP_T,
     S_BT,
+    S_DIR_T,
     S_DTC,
     S_FLAGS,
     S_GLP,
     S_GN,
+    S_GN2,
     S_GOOD,
+    S_GPREV,
     S_GS,
     S_GT,
     S_HINIT,
@@ -123,6 +132,7 @@ from ._layout import (
     S_MROTH,
     S_MS,
     S_MUND_T,
+    S_NALPHA,
     S_NGAP,
     S_NRELEVEL,
     S_NSKIP_A,
@@ -664,8 +674,10 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
     # --- rest: zero angular rate (bias) and zero velocity
     if s[S_REST] > 0.0 and s[S_GN] > 0.0:
         gt = s[S_GT]
-        rb = max(p[P_GYR_NOISE] ** 2 / gt, p[P_REST_BIAS_FLOOR] ** 2)
         gn = s[S_GN]
+        # the block mean's variance per axis: from the noise density, or from the measured
+        # per-sample noise (S_GN2 sums three axes) if that is larger
+        rb = max(p[P_GYR_NOISE] ** 2 / gt, s[S_GN2] / (3.0 * gn), p[P_REST_BIAS_FLOOR] ** 2)
         for k in range(3):
             for j in range(nx):
                 h[j] = 0.0
@@ -767,7 +779,10 @@ def _relevel(s, p, T, nx):
     ang = math.acos(max(-1.0, min(1.0, v2)))
     # per-axis variance of the tilt: the filter's, plus the low-passed accelerometer's noise
     var = 0.5 * (s[_pidx(0, 0)] + s[_pidx(1, 1)])
-    var += p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]) / (na * na)
+    al = s[S_ALPHA]
+    var += max(p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]), s[S_AN2] / 3.0 * al / (2.0 - al)) / (
+        na * na
+    )
     if ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var:
         s[S_RELEVEL_T] += T
     else:
@@ -1091,10 +1106,31 @@ def run(
                 for k in range(3):
                     s[S_GLP + k] = gyr[i, k]
                     s[S_ALP + k] = acc[i, k]
+                    s[S_GPREV + k] = gyr[i, k]
+                    s[S_APREV + k] = acc[i, k]
+                    s[S_ALP0 + k] = acc[i, k]
+                s[S_DIR_T] = 0.0
                 s[S_LP_INIT] = 1.0
             if dt != s[S_DTC]:
                 s[S_DTC] = dt
                 s[S_ALPHA] = 1.0 - math.exp(-dt / tau_rest)
+                s[S_NALPHA] = 1.0 - math.exp(-dt / p[P_REST_NOISE_TAU])
+            # white-noise variance from successive differences (var(x_k − x_{k−1}) = 2σ² for white
+            # noise; smooth motion adds only its rate of change × dt, tiny at IMU rates)
+            an = s[S_NALPHA]
+            d2 = (gx - s[S_GPREV]) ** 2 + (gy - s[S_GPREV + 1]) ** 2 + (gz - s[S_GPREV + 2]) ** 2
+            s[S_GN2] += an * (0.5 * d2 - s[S_GN2])
+            d2 = (fx - s[S_APREV]) ** 2 + (fy - s[S_APREV + 1]) ** 2 + (fz - s[S_APREV + 2]) ** 2
+            s[S_AN2] += an * (0.5 * d2 - s[S_AN2])
+            s[S_GPREV] = gx
+            s[S_GPREV + 1] = gy
+            s[S_GPREV + 2] = gz
+            s[S_APREV] = fx
+            s[S_APREV + 1] = fy
+            s[S_APREV + 2] = fz
+            kn = p[P_REST_NOISE_FACTOR]
+            thg = max(th_g2, kn * s[S_GN2])
+            tha = max(th_a2, kn * s[S_AN2])
             al = s[S_ALPHA]
             l0 = s[S_GLP] + al * (gx - s[S_GLP])
             l1 = s[S_GLP + 1] + al * (gy - s[S_GLP + 1])
@@ -1110,16 +1146,35 @@ def run(
             s[S_ALP + 1] = m1
             s[S_ALP + 2] = m2
             da = (fx - m0) ** 2 + (fy - m1) ** 2 + (fz - m2) ** 2
-            beyond = abs(l0) > bmax or abs(l1) > bmax or abs(l2) > bmax
-            if dg >= th_g2 or da >= th_a2 or beyond:
+            quiet = dg < thg and da < tha
+            if not quiet:
                 s[S_REST_T] = 0.0
                 s[S_REST] = 0.0
-                if beyond and dg < th_g2 and da < th_a2:
-                    s[S_QBEYOND] = 1.0
+                s[S_DIR_T] = 0.0
             else:
                 # dt_int, not dt: the time across a gap was not seen to be still
                 s[S_REST_T] += dt_int
-                if s[S_REST_T] >= p[P_REST_MIN_T]:
+                # still also means the accelerometer's direction holds (a slow turn about a
+                # horizontal axis is quiet but not still): against an anchor, within a threshold
+                # raised to what the low-pass's noise explains (its variance ≈ σ² α/(2 − α))
+                dd = (m0 - s[S_ALP0]) ** 2 + (m1 - s[S_ALP0 + 1]) ** 2 + (m2 - s[S_ALP0 + 2]) ** 2
+                thd = (p[P_REST_DIR_TH] * math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)) ** 2
+                thd = max(thd, kn * s[S_AN2] * al / (2.0 - al))
+                if s[S_DIR_T] == 0.0 or dd > thd:
+                    s[S_ALP0] = m0
+                    s[S_ALP0 + 1] = m1
+                    s[S_ALP0 + 2] = m2
+                    s[S_DIR_T] = 1e-9  # anchored now
+                    s[S_REST] = 0.0
+                else:
+                    s[S_DIR_T] += dt_int
+                still = s[S_REST_T] >= p[P_REST_MIN_T] and s[S_DIR_T] >= p[P_REST_MIN_T]
+                if abs(l0) > bmax or abs(l1) > bmax or abs(l2) > bmax:
+                    # still, but reading a rate beyond the bias bound: not used as rest
+                    s[S_REST] = 0.0
+                    if still:
+                        s[S_QBEYOND] = 1.0
+                elif still:
                     s[S_REST] = 1.0
             if s[S_REST] > 0.0:
                 s[S_GS] += gx

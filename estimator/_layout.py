@@ -67,7 +67,10 @@ P_RELEVEL_GATE = (
 )
 P_RELEVEL_MIN_ANGLE = 45  # rad: smaller disagreements never re-level
 P_RELEVEL_T = 46  # s the disagreement must last while at rest
-NPARAM = 47
+P_REST_NOISE_FACTOR = 47  # rest thresholds are at least this × the measured white-noise variance
+P_REST_NOISE_TAU = 48  # s, time constant of that noise estimate
+P_REST_DIR_TH = 49  # rad the low-passed accelerometer may turn while the sensor counts as still
+NPARAM = 50
 
 # ---- state vector
 S_Q = 0  # 4: quaternion [w, x, y, z]
@@ -123,10 +126,15 @@ S_GOOD = 82  # 3: the last valid gyro sample, rad/s (the output prediction holds
 S_BCLIP_T = 85  # s the gyro-bias estimate spent at its bound (any axis), since the start
 S_RELEVEL_T = 86  # s the quiet accelerometer has disagreed with the estimate beyond its uncertainty
 S_NRELEVEL = 87  # count of re-levellings
-S_QBEYOND = (
-    88  # 1 if in this block the sensor was quiet but its low-passed rate beyond the bias bound
-)
-S_P = 89  # NX*NX: error covariance, row-major
+S_QBEYOND = 88  # 1: in this block, quiet but with a low-passed rate beyond the bias bound
+S_GPREV = 89  # 3: previous gyro sample (rest detection's noise estimate), rad/s
+S_APREV = 92  # 3: previous accelerometer sample, m/s²
+S_GN2 = 95  # low-passed ½|Δgyr|² between samples: the gyro's white-noise variance (sum of axes)
+S_AN2 = 96  # the same for the accelerometer, (m/s²)²
+S_ALP0 = 97  # 3: the low-passed accelerometer when the sensor last counted as still (its anchor)
+S_DIR_T = 100  # s the low-passed accelerometer has stayed near its anchor while quiet
+S_NALPHA = 101  # noise low-pass coefficient for S_DTC
+S_P = 102  # NX*NX: error covariance, row-major
 NSTATE = S_P + NX * NX
 
 # ---- per-sample flag bits
@@ -138,5 +146,18 @@ FLAG_GAP = 16  # a gap longer than max_gap_s ended at this sample
 FLAG_BIAS_AT_BOUND = 32  # the gyro-bias estimate is held at ±gyro_bias_max_rad_s on some axis
 FLAG_RELEVELED = 64  # the tilt was reset to the quiet accelerometer's vertical at this sample
 
-# names of the state slots added after version 4 (for validators and migration), in order
-STATE_SLOTS_V5 = ("S_BCLIP_T", "S_RELEVEL_T", "S_NRELEVEL", "S_QBEYOND")
+# the state slots version 5 added (name: width), all just before the covariance; a version-4
+# vector migrates with these at zero (for validators: none of them is a quaternion or a covariance)
+STATE_SLOTS_V5 = {
+    "S_BCLIP_T": 1,
+    "S_RELEVEL_T": 1,
+    "S_NRELEVEL": 1,
+    "S_QBEYOND": 1,
+    "S_GPREV": 3,
+    "S_APREV": 3,
+    "S_GN2": 1,
+    "S_AN2": 1,
+    "S_ALP0": 3,
+    "S_DIR_T": 1,
+    "S_NALPHA": 1,
+}

@@ -63,6 +63,15 @@ class FilterParams:
     Rest detection
         rest_filter_tau_s, rest_gyr_th_rad_s, rest_acc_th_m_s2, rest_min_time_s;
         rest_bias_floor_rad_s: floor of the zero-rate update's 1σ.
+        rest_noise_factor, rest_noise_tau_s: the thresholds adapt to the sensor's noise: each is
+            at least rest_noise_factor × the white-noise variance measured from successive
+            samples (½|x_k − x_{k−1}|², low-passed with rest_noise_tau_s; slow motion hardly moves
+            it), so a noisy sensor at rest still counts as at rest; the zero-rate update's
+            variance uses the same measured noise.
+        rest_dir_th_rad: how far the low-passed accelerometer may turn while the sensor counts
+            as still (raised to what its noise explains): a slow turn about a horizontal axis is
+            not rest, whatever its rate. (A slow turn about the vertical is, to a gyro and an
+            accelerometer, a bias: the gyro bias bound is the only guard.)
     Magnetometer (heading only)
         mag_heading_std_rad, mag_corr_time_s: residual heading disturbance and its correlation time.
         mag_norm_th (relative), mag_dip_th_rad: disturbance thresholds against the accepted field.
@@ -114,6 +123,9 @@ class FilterParams:
     rest_acc_th_m_s2: float = 0.5
     rest_min_time_s: float = 1.5
     rest_bias_floor_rad_s: float = 0.005 * _DEG
+    rest_noise_factor: float = 10.0
+    rest_noise_tau_s: float = 2.0
+    rest_dir_th_rad: float = 0.3 * _DEG
     mag_heading_std_rad: float = 3.0 * _DEG
     mag_corr_time_s: float = 2.0
     mag_norm_th: float = 0.1
@@ -161,6 +173,7 @@ class FilterParams:
             "mag_heading_std_rad",
             "motion_adapt_max",
             "relevel_gate",
+            "rest_noise_tau_s",
         }
         for f in fields(self):
             v = getattr(self, f.name)
@@ -237,6 +250,9 @@ class FilterParams:
         p[L.P_RELEVEL_GATE] = self.relevel_gate
         p[L.P_RELEVEL_MIN_ANGLE] = self.relevel_min_angle_rad
         p[L.P_RELEVEL_T] = self.relevel_time_s
+        p[L.P_REST_NOISE_FACTOR] = self.rest_noise_factor
+        p[L.P_REST_NOISE_TAU] = self.rest_noise_tau_s
+        p[L.P_REST_DIR_TH] = self.rest_dir_th_rad
         return p
 
 

@@ -13,7 +13,7 @@ from ._params import FilterParams, make_params
 
 _STATE_VERSION = 5
 # where the covariance started in older state vectors (restored by migration: new slots start at 0;
-# version 5 added L.STATE_SLOTS_V5)
+# version 5 added L.STATE_SLOTS_V5, at zero)
 _OLD_S_P = {2: 76, 3: 80, 4: 85}
 
 
@@ -213,6 +213,8 @@ class OrientationFilter:
         if old is not None and vec.shape == (old + L.NX * L.NX,):
             # older versions lacked the slots just before the covariance: they start from zero
             vec = np.concatenate([vec[:old], np.zeros(L.S_P - old), vec[old:]])
+            vec[L.S_DTC] = -1.0  # recompute the cached low-pass coefficients (new ones among them)
+            vec[L.S_LP_INIT] = 0.0  # re-seed the rest detector's low-passes and noise estimate
         if vec.shape != (L.NSTATE,):
             raise ValueError(f"state['vector'] must have length {L.NSTATE}, got shape {vec.shape}")
         self.params = make_params(dict(state["params"]))

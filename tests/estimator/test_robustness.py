@@ -135,4 +135,35 @@ def test_state_of_version_4_migrates():
     assert g.counts["relevels"] == 0 and g.counts["bias_at_bound_s"] == 0
     np.testing.assert_array_equal(g.quat, f.quat)
     np.testing.assert_array_equal(g.covariance, f.covariance)
-    assert len(L.STATE_SLOTS_V5) == L.S_P - L.S_BCLIP_T
+    assert sum(L.STATE_SLOTS_V5.values()) == L.S_P - L.S_BCLIP_T
+
+
+@pytest.mark.parametrize("acc_mg", [0.1, 0.5, 2.0])
+@pytest.mark.parametrize("gyr_dps", [0.005, 0.05])
+def test_rest_adapts_to_the_noise_level(acc_mg, gyr_dps):
+    """Noise densities per √Hz at 200 Hz; a still sensor's bias is within 0.05 °/s after 30 s."""
+    sensor = synthetic.SensorModel().replace(
+        acc_noise_density_m_s2_sqrt_hz=acc_mg * 1e-3 * 9.80665,
+        gyro_noise_density_rad_s_sqrt_hz=gyr_dps * DEG,
+    )
+    rec = synthetic.generate("static", seed=3, duration_s=40.0, sensor=sensor)
+    est = OrientationFilter().update(rec.t, rec.gyr, rec.acc)
+    after = rec.t >= 30.0
+    assert est.rest[after].mean() > 0.9
+    assert np.all(np.abs(est.gyro_bias[after] - rec.gyro_bias[after]) < 0.05 * DEG)
+
+
+@pytest.mark.parametrize("acc_mg", [0.1, 2.0])
+def test_a_slow_turn_about_a_horizontal_axis_is_never_rest(acc_mg):
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 40.0, 1.0 / FS)
+    w = np.array([1.0, 0.4, 0.0]) / np.linalg.norm([1.0, 0.4, 0.0]) * DEG  # 1 °/s
+    q = Rotation.from_rotvec(np.outer(t, w))
+    acc = q.inv().apply([0, 0, 9.80665]) + rng.normal(
+        0, acc_mg * 1e-3 * 9.80665 * np.sqrt(FS), (t.size, 3)
+    )
+    gyr = (
+        w + np.array([0.2, -0.1, 0.3]) * DEG + rng.normal(0, 0.02 * DEG * np.sqrt(FS), (t.size, 3))
+    )
+    est = OrientationFilter().update(t, gyr, acc)
+    assert not est.rest.any()
