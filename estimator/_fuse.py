@@ -35,6 +35,7 @@ from ._kernel import (
     R_SI,
     R_T,
     process_noise,
+    tilt_consider_var,
 )
 from ._layout import X_B, X_BA, X_P, X_V
 from ._scalar import qexp, qmul, qnormalize, qrotmat
@@ -195,14 +196,15 @@ def _solve(L, nx, v):
 
 
 @njit(cache=True)
-def _local_std(q, i, P, out):
-    """out = sqrt(diag(Rᵀ P_φφ R)) with R = R(q[i])."""
+def _local_std(q, i, P, out, cv):
+    """out = sqrt(diag(Rᵀ (P_φφ + diag(cv, cv, 0)) R)) with R = R(q[i]) (cv: the kernel's
+    tilt_consider_var)."""
     r = qrotmat(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
     for c in range(3):
         r0 = r[c]
         r1 = r[3 + c]
         r2 = r[6 + c]
-        v = (
+        v = cv * (r0 * r0 + r1 * r1) + (
             r0 * (P[0, 0] * r0 + P[0, 1] * r1 + P[0, 2] * r2)
             + r1 * (P[1, 0] * r0 + P[1, 1] * r1 + P[1, 2] * r2)
             + r2 * (P[2, 0] * r0 + P[2, 1] * r1 + P[2, 2] * r2)
@@ -230,6 +232,7 @@ def rts(p, rec, nrec, nx, t, q, b, std):
     p is the filter's parameter vector."""
     if nrec < 1:
         return
+    cv = tilt_consider_var(p)
     off_pp = R_DX + nx
     Ps = np.empty((nx, nx))
     Pn = np.empty((nx, nx))
@@ -253,7 +256,7 @@ def rts(p, rec, nrec, nx, t, q, b, std):
         i1 = int(row[R_IDX])
         i0 = int(prev[R_IDX])
         # the block's last sample carries the forward estimate after injection: correct it by e
-        _local_std(q, i1, Ps, sd)
+        _local_std(q, i1, Ps, sd, cv)
         for c in range(3):
             std[i1, c] = sd[c]
         _apply(q, b, i1, e[0], e[1], e[2], e[X_B], e[X_B + 1], e[X_B + 2])
@@ -302,7 +305,7 @@ def rts(p, rec, nrec, nx, t, q, b, std):
                 for j in range(nx):
                     Pn[i, j] += Pp[i, j]
         # interior samples: linear interpolation of the correction between the block ends
-        _local_std(q, i0, Pn, sd)
+        _local_std(q, i0, Pn, sd, cv)
         t0 = t[i0]
         span = t[i1] - t0
         for i in range(i0 + 1, i1):
@@ -327,7 +330,7 @@ def rts(p, rec, nrec, nx, t, q, b, std):
             for j in range(nx):
                 Ps[i, j] = Pn[i, j]
     i0 = int(rec[0, R_IDX])
-    _local_std(q, i0, Ps, sd)
+    _local_std(q, i0, Ps, sd, cv)
     for c in range(3):
         std[i0, c] = sd[c]
     _apply(q, b, i0, e[0], e[1], e[2], e[X_B], e[X_B + 1], e[X_B + 2])

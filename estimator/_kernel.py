@@ -41,6 +41,7 @@ from ._layout import (
     NX,
     P_ACC_BIAS_INIT,
     P_ACC_BIAS_RW,
+    P_ACC_BIAS_UNMODELLED,
     P_ACC_GATE,
     P_ACC_NOISE,
     P_ACC_RANGE,
@@ -736,12 +737,12 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
         for j in range(nx):
             s[_pidx(2, j)] *= f
             s[_pidx(j, 2)] *= f
-    _store_std(s)
+    _store_std(s, p)
     if want_rec:
         _rec_end(s, rec, rec_n, x, nx)
     if _relevel(s, p, T, nx):
         flags |= FLAG_RELEVELED
-        _store_std(s)
+        _store_std(s, p)
         rec_n[1] = 1  # the nominal tilt jumped: the smoother does not smooth across it
     s[S_FLAGS] = flags
     _reset_block(s)
@@ -783,7 +784,14 @@ def _relevel(s, p, T, nx):
     var += max(p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]), s[S_AN2] / 3.0 * al / (2.0 - al)) / (
         na * na
     )
-    if ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var:
+    # a turning sensor's low-pass lags its vertical by about rate × τ: a disagreement that
+    # lag could explain is no evidence (the rate less the bias estimate, which may be off by
+    # up to the bound before the first rest: a large error still counts)
+    w0 = s[S_GLP] - s[S_B]
+    w1 = s[S_GLP + 1] - s[S_B + 1]
+    w2 = s[S_GLP + 2] - s[S_B + 2]
+    lag = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) * p[P_REST_TAU]
+    if ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var and lag < 0.5 * ang:
         s[S_RELEVEL_T] += T
     else:
         s[S_RELEVEL_T] = 0.0
@@ -825,16 +833,27 @@ def _relevel(s, p, T, nx):
 
 
 @njit(cache=True)
-def _store_std(s):
-    """1σ of the local error δθ = R^T φ: sqrt(diag(R^T P_φφ R))."""
+def _store_std(s, p):
+    """1σ of the local error δθ = R^T φ: sqrt(diag(R^T (P_φφ + C) R)), C = the unmodelled
+    accelerometer bias's tilt variance on world x, y (`tilt_consider_var`)."""
     r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    c = tilt_consider_var(p)
     for i in range(3):
-        acc = 0.0
+        acc = c * (r[i] * r[i] + r[3 + i] * r[3 + i])
         for j in range(3):
             rji = r[3 * j + i]
             for k in range(3):
                 acc += rji * r[3 * k + i] * s[_pidx(j, k)]
         s[S_STD + i] = math.sqrt(max(acc, 0.0))
+
+
+@njit(cache=True)
+def tilt_consider_var(p):
+    """rad² per world horizontal axis: the tilt error an unestimated accelerometer bias leaves
+    (bias/g), reported in the 1σ but not in P; 0 while the accelerometer-bias states are on."""
+    if p[P_ACC_BIAS_INIT] > 0.0 or p[P_ACC_BIAS_RW] > 0.0:
+        return 0.0
+    return (p[P_ACC_BIAS_UNMODELLED] / 9.80665) ** 2
 
 
 @njit(cache=True, inline="always")
@@ -974,7 +993,7 @@ def run(
                 s[S_Q + 1] = q1
                 s[S_Q + 2] = q2
                 s[S_Q + 3] = q3
-                _store_std(s)
+                _store_std(s, p)
                 r = qrotmat(q0, q1, q2, q3)
                 s[S_AW] = r[0] * fx + r[1] * fy + r[2] * fz
                 s[S_AW + 1] = r[3] * fx + r[4] * fy + r[5] * fz
@@ -1039,7 +1058,7 @@ def run(
             s[S_NGAP] += 1.0
             flags |= FLAG_GAP
             rec_n[1] = 1  # velocity and position were reset: the smoother does not smooth across
-            _store_std(s)
+            _store_std(s, p)
             dt_int = 0.0
         else:
             dt_int = dt

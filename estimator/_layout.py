@@ -70,7 +70,8 @@ P_RELEVEL_T = 46  # s the disagreement must last while at rest
 P_REST_NOISE_FACTOR = 47  # rest thresholds are at least this × the measured white-noise variance
 P_REST_NOISE_TAU = 48  # s, time constant of that noise estimate
 P_REST_DIR_TH = 49  # rad the low-passed accelerometer may turn while the sensor counts as still
-NPARAM = 50
+P_ACC_BIAS_UNMODELLED = 50  # m/s²: accelerometer bias not estimated, added to the reported tilt 1σ
+NPARAM = 51
 
 # ---- state vector
 S_Q = 0  # 4: quaternion [w, x, y, z]

@@ -37,6 +37,12 @@ class FilterParams:
         acc_bias_init_std_m_s2, acc_bias_rw_m_s2_sqrt_s: accelerometer bias prior and random walk
             (observable while the sensor turns; an unestimated bias reads as a tilt error). Off (0)
             by default: on BROAD it measured worse, the residual there is not a constant bias.
+        acc_bias_unmodelled_std_m_s2: 1σ of the accelerometer bias the filter does not estimate
+            (while the bias states are off). It sets where a still sensor's tilt converges (the
+            accelerometer's vertical, off by bias/g), so it is added to the reported tilt 1σ as
+            a consider term (P itself and the estimate are unchanged). 0.1 m/s² (0.6°): typical
+            consumer MEMS uncalibrated (the synthetic SensorModel's figure); set it from
+            `orient calibrate`'s residual once calibrated.
     Motion model (what makes gravity observable during motion)
         velocity_std_m_s: stationary 1σ of horizontal velocity (Ornstein-Uhlenbeck prior).
         velocity_tau_s: its correlation time.
@@ -112,6 +118,7 @@ class FilterParams:
     acc_noise_m_s2_sqrt_hz: float = 0.003
     acc_bias_init_std_m_s2: float = 0.0
     acc_bias_rw_m_s2_sqrt_s: float = 0.0
+    acc_bias_unmodelled_std_m_s2: float = 0.1
     velocity_std_m_s: float = 0.3
     velocity_tau_s: float = 0.2
     position_std_m: float = 0.3
@@ -212,6 +219,7 @@ class FilterParams:
         p[L.P_GYR_SCALE_RATE] = 2.0 * self.gyro_scale_std_fraction**2 * self.gyro_scale_tau_s
         p[L.P_ACC_BIAS_INIT] = self.acc_bias_init_std_m_s2
         p[L.P_ACC_BIAS_RW] = self.acc_bias_rw_m_s2_sqrt_s
+        p[L.P_ACC_BIAS_UNMODELLED] = self.acc_bias_unmodelled_std_m_s2
         p[L.P_VEL_STD] = self.velocity_std_m_s
         p[L.P_VEL_TAU] = self.velocity_tau_s
         p[L.P_POS_STD] = self.position_std_m
