@@ -33,13 +33,16 @@ from numba import njit
 from ._jit_cache import kernel
 from ._layout import (
     FLAG_ACC_REJECTED,
+    FLAG_BIAS_AT_BOUND,
     FLAG_GAP,
     FLAG_MAG_DISTURBED,
     FLAG_MAG_REJECTED,
+    FLAG_RELEVELED,
     FLAG_SKIPPED,
     NX,
     P_ACC_BIAS_INIT,
     P_ACC_BIAS_RW,
+    P_ACC_BIAS_UNMODELLED,
     P_ACC_GATE,
     P_ACC_NOISE,
     P_ACC_RANGE,
@@ -73,10 +76,16 @@ from ._layout import (
     P_POS_STD,
     P_POS_TAU,
     P_PREDICT_AHEAD,
+    P_RELEVEL_GATE,
+    P_RELEVEL_MIN_ANGLE,
+    P_RELEVEL_T,
     P_REST_ACC_TH,
     P_REST_BIAS_FLOOR,
+    P_REST_DIR_TH,
     P_REST_GYR_TH,
     P_REST_MIN_T,
+    P_REST_NOISE_FACTOR,
+    P_REST_NOISE_TAU,
     P_REST_TAU,
     P_UPDATE_PERIOD,
     P_VEL_STD,
@@ -85,17 +94,24 @@ from ._layout import (
     S_A,
     S_A2,
     S_ALP,
+    S_ALP0,
     S_ALPHA,
     S_AN,
+    S_AN2,
+    S_APREV,
     S_AW,
     S_B,
     S_BA,
+    S_BCLIP_T,
     S_BT,
+    S_DIR_T,
     S_DTC,
     S_FLAGS,
     S_GLP,
     S_GN,
+    S_GN2,
     S_GOOD,
+    S_GPREV,
     S_GS,
     S_GT,
     S_HINIT,
@@ -118,13 +134,17 @@ from ._layout import (
     S_MROTH,
     S_MS,
     S_MUND_T,
+    S_NALPHA,
     S_NGAP,
+    S_NRELEVEL,
     S_NSKIP_A,
     S_NSKIP_G,
     S_NSKIP_M,
     S_P,
     S_PP,
     S_Q,
+    S_QBEYOND,
+    S_RELEVEL_T,
     S_REST,
     S_REST_T,
     S_ROT,
@@ -241,6 +261,7 @@ def _reset_block(s):
     s[S_ROT] = 0.0
     s[S_ROT2] = 0.0
     s[S_MN] = 0.0
+    s[S_QBEYOND] = 0.0
 
 
 @kernel
@@ -655,8 +676,10 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
     # --- rest: zero angular rate (bias) and zero velocity
     if s[S_REST] > 0.0 and s[S_GN] > 0.0:
         gt = s[S_GT]
-        rb = max(p[P_GYR_NOISE] ** 2 / gt, p[P_REST_BIAS_FLOOR] ** 2)
         gn = s[S_GN]
+        # the block mean's variance per axis: from the noise density, or from the measured
+        # per-sample noise (S_GN2 sums three axes) if that is larger
+        rb = max(p[P_GYR_NOISE] ** 2 / gt, s[S_GN2] / (3.0 * gn), p[P_REST_BIAS_FLOOR] ** 2)
         for k in range(3):
             for j in range(nx):
                 h[j] = 0.0
@@ -683,10 +706,19 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
     s[S_Q + 2] = q[2]
     s[S_Q + 3] = q[3]
     bmax = p[P_BIAS_MAX]
+    at_bound = False
     for k in range(3):
         b_new = max(-bmax, min(bmax, s[S_B + k] + x[X_B + k]))
         x[X_B + k] = b_new - s[S_B + k]
         s[S_B + k] = b_new
+        at_bound |= abs(b_new) >= bmax
+    # quiet, but turning steadily faster than the bound: a bias beyond the bound (or a steady
+    # rotation the gyro alone cannot tell from one); not estimated, but not silent either
+    at_bound |= s[S_QBEYOND] > 0.0
+    if at_bound:
+        # a bias held at its bound is wrong by the excess: counted and flagged, never silent
+        flags |= FLAG_BIAS_AT_BOUND
+        s[S_BCLIP_T] += T
     s[S_V] += x[X_V]
     s[S_V + 1] += x[X_V + 1]
     s[S_PP] += x[X_P]
@@ -706,24 +738,123 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
         for j in range(nx):
             s[_pidx(2, j)] *= f
             s[_pidx(j, 2)] *= f
-    _store_std(s)
+    _store_std(s, p)
     if want_rec:
         _rec_end(s, rec, rec_n, x, nx)
+    if _relevel(s, p, T, nx):
+        flags |= FLAG_RELEVELED
+        _store_std(s, p)
+        rec_n[1] = 1  # the nominal tilt jumped: the smoother does not smooth across it
     s[S_FLAGS] = flags
     _reset_block(s)
 
 
 @kernel
-def _store_std(s):
-    """1σ of the local error δθ = R^T φ: sqrt(diag(R^T P_φφ R))."""
+def _relevel(s, p, T, nx):
+    """Recovery from a large error: reset the tilt to a quiet accelerometer's vertical.
+
+    T: the block's duration, s. The gravity information reaches the tilt through linearised velocity/position priors, whose
+    pull vanishes (upside down: reverses) for large errors, so an estimate far off can stay there
+    with a small covariance. While at rest, the low-passed accelerometer (body frame, less its
+    bias estimate) gives the vertical directly; its angle from the estimated one is tested against
+    the filter's tilt variance plus the low-pass's noise (Mahalanobis², 2 dof). Once the sensor
+    has been quiet (below the rest thresholds) and beyond relevel_gate and relevel_min_angle_rad
+    for relevel_time_s (about the low-pass's settling), the attitude is rotated about a
+    horizontal axis onto it (heading kept), the attitude covariance re-opened to the initial
+    prior, and the velocity/position states (integrated with the wrong tilt) restarted.
+    Returns True if it re-levelled.
+    """
+    if s[S_REST_T] <= 0.0:
+        # not quiet (below the rest thresholds); full rest (rest_min_time_s) is not waited for
+        s[S_RELEVEL_T] = 0.0
+        return False
+    a0 = s[S_ALP] - s[S_BA]
+    a1 = s[S_ALP + 1] - s[S_BA + 1]
+    a2 = s[S_ALP + 2] - s[S_BA + 2]
+    na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    if not na > 0.0:
+        return False
     r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    v0 = (r[0] * a0 + r[1] * a1 + r[2] * a2) / na
+    v1 = (r[3] * a0 + r[4] * a1 + r[5] * a2) / na
+    v2 = (r[6] * a0 + r[7] * a1 + r[8] * a2) / na
+    ang = math.acos(max(-1.0, min(1.0, v2)))
+    # per-axis variance of the tilt: the filter's, plus the low-passed accelerometer's noise
+    var = 0.5 * (s[_pidx(0, 0)] + s[_pidx(1, 1)])
+    al = s[S_ALPHA]
+    var += max(p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]), s[S_AN2] / 3.0 * al / (2.0 - al)) / (
+        na * na
+    )
+    # a turning sensor's low-pass lags its vertical by about rate × τ: a disagreement that
+    # lag could explain is no evidence (the rate less the bias estimate, which may be off by
+    # up to the bound before the first rest: a large error still counts)
+    w0 = s[S_GLP] - s[S_B]
+    w1 = s[S_GLP + 1] - s[S_B + 1]
+    w2 = s[S_GLP + 2] - s[S_B + 2]
+    lag = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) * p[P_REST_TAU]
+    if ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var and lag < 0.5 * ang:
+        s[S_RELEVEL_T] += T
+    else:
+        s[S_RELEVEL_T] = 0.0
+    # quiet long enough for the low-pass to have settled, and disagreeing as long
+    if s[S_RELEVEL_T] < p[P_RELEVEL_T] or s[S_REST_T] < p[P_RELEVEL_T]:
+        return False
+    # rotate the measured up v onto +z: axis v × e_z = (v1, −v0, 0), horizontal
+    hn = math.sqrt(v0 * v0 + v1 * v1)
+    ux = 1.0
+    uy = 0.0
+    if hn > 1e-12:
+        ux = v1 / hn
+        uy = -v0 / hn
+    sh = math.sin(0.5 * ang)
+    q = qmul(math.cos(0.5 * ang), ux * sh, uy * sh, 0.0, s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    q = qnormalize(q[0], q[1], q[2], q[3])
+    for k in range(4):
+        s[S_Q + k] = q[k]
+    hv = s[_pidx(2, 2)]
+    for k in (0, 1, 2, X_V, X_V + 1, X_P, X_P + 1):
+        for j in range(NX):
+            s[_pidx(k, j)] = 0.0
+            s[_pidx(j, k)] = 0.0
+    tv = p[P_INIT_TILT_STD] ** 2
+    s[_pidx(0, 0)] = tv
+    s[_pidx(1, 1)] = tv
+    # the heading was integrated through the wrong attitude too
+    s[_pidx(2, 2)] = min(max(hv, p[P_INIT_HEADING_STD] ** 2), p[P_HEADING_VAR_MAX])
+    for k in range(2):
+        s[_pidx(X_V + k, X_V + k)] = p[P_VEL_STD] ** 2
+        s[_pidx(X_P + k, X_P + k)] = p[P_POS_STD] ** 2
+        s[S_V + k] = 0.0
+        s[S_PP + k] = 0.0
+    s[S_KV] = 0.0
+    s[S_KP] = 0.0
+    s[S_RELEVEL_T] = 0.0
+    s[S_NRELEVEL] += 1.0
+    return True
+
+
+@kernel
+def _store_std(s, p):
+    """1σ of the local error δθ = R^T φ: sqrt(diag(R^T (P_φφ + C) R)), C = the unmodelled
+    accelerometer bias's tilt variance on world x, y (`tilt_consider_var`)."""
+    r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    c = tilt_consider_var(p)
     for i in range(3):
-        acc = 0.0
+        acc = c * (r[i] * r[i] + r[3 + i] * r[3 + i])
         for j in range(3):
             rji = r[3 * j + i]
             for k in range(3):
                 acc += rji * r[3 * k + i] * s[_pidx(j, k)]
         s[S_STD + i] = math.sqrt(max(acc, 0.0))
+
+
+@kernel
+def tilt_consider_var(p):
+    """rad² per world horizontal axis: the tilt error an unestimated accelerometer bias leaves
+    (bias/g), reported in the 1σ but not in P; 0 while the accelerometer-bias states are on."""
+    if p[P_ACC_BIAS_INIT] > 0.0 or p[P_ACC_BIAS_RW] > 0.0:
+        return 0.0
+    return (p[P_ACC_BIAS_UNMODELLED] / 9.80665) ** 2
 
 
 @njit(cache=True, inline="always")
@@ -863,7 +994,7 @@ def run(
                 s[S_Q + 1] = q1
                 s[S_Q + 2] = q2
                 s[S_Q + 3] = q3
-                _store_std(s)
+                _store_std(s, p)
                 r = qrotmat(q0, q1, q2, q3)
                 s[S_AW] = r[0] * fx + r[1] * fy + r[2] * fz
                 s[S_AW + 1] = r[3] * fx + r[4] * fy + r[5] * fz
@@ -928,7 +1059,7 @@ def run(
             s[S_NGAP] += 1.0
             flags |= FLAG_GAP
             rec_n[1] = 1  # velocity and position were reset: the smoother does not smooth across
-            _store_std(s)
+            _store_std(s, p)
             dt_int = 0.0
         else:
             dt_int = dt
@@ -995,10 +1126,31 @@ def run(
                 for k in range(3):
                     s[S_GLP + k] = gyr[i, k]
                     s[S_ALP + k] = acc[i, k]
+                    s[S_GPREV + k] = gyr[i, k]
+                    s[S_APREV + k] = acc[i, k]
+                    s[S_ALP0 + k] = acc[i, k]
+                s[S_DIR_T] = 0.0
                 s[S_LP_INIT] = 1.0
             if dt != s[S_DTC]:
                 s[S_DTC] = dt
                 s[S_ALPHA] = 1.0 - math.exp(-dt / tau_rest)
+                s[S_NALPHA] = 1.0 - math.exp(-dt / p[P_REST_NOISE_TAU])
+            # white-noise variance from successive differences (var(x_k − x_{k−1}) = 2σ² for white
+            # noise; smooth motion adds only its rate of change × dt, tiny at IMU rates)
+            an = s[S_NALPHA]
+            d2 = (gx - s[S_GPREV]) ** 2 + (gy - s[S_GPREV + 1]) ** 2 + (gz - s[S_GPREV + 2]) ** 2
+            s[S_GN2] += an * (0.5 * d2 - s[S_GN2])
+            d2 = (fx - s[S_APREV]) ** 2 + (fy - s[S_APREV + 1]) ** 2 + (fz - s[S_APREV + 2]) ** 2
+            s[S_AN2] += an * (0.5 * d2 - s[S_AN2])
+            s[S_GPREV] = gx
+            s[S_GPREV + 1] = gy
+            s[S_GPREV + 2] = gz
+            s[S_APREV] = fx
+            s[S_APREV + 1] = fy
+            s[S_APREV + 2] = fz
+            kn = p[P_REST_NOISE_FACTOR]
+            thg = max(th_g2, kn * s[S_GN2])
+            tha = max(th_a2, kn * s[S_AN2])
             al = s[S_ALPHA]
             l0 = s[S_GLP] + al * (gx - s[S_GLP])
             l1 = s[S_GLP + 1] + al * (gy - s[S_GLP + 1])
@@ -1014,13 +1166,35 @@ def run(
             s[S_ALP + 1] = m1
             s[S_ALP + 2] = m2
             da = (fx - m0) ** 2 + (fy - m1) ** 2 + (fz - m2) ** 2
-            if dg >= th_g2 or da >= th_a2 or abs(l0) > bmax or abs(l1) > bmax or abs(l2) > bmax:
+            quiet = dg < thg and da < tha
+            if not quiet:
                 s[S_REST_T] = 0.0
                 s[S_REST] = 0.0
+                s[S_DIR_T] = 0.0
             else:
                 # dt_int, not dt: the time across a gap was not seen to be still
                 s[S_REST_T] += dt_int
-                if s[S_REST_T] >= p[P_REST_MIN_T]:
+                # still also means the accelerometer's direction holds (a slow turn about a
+                # horizontal axis is quiet but not still): against an anchor, within a threshold
+                # raised to what the low-pass's noise explains (its variance ≈ σ² α/(2 − α))
+                dd = (m0 - s[S_ALP0]) ** 2 + (m1 - s[S_ALP0 + 1]) ** 2 + (m2 - s[S_ALP0 + 2]) ** 2
+                thd = (p[P_REST_DIR_TH] * math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)) ** 2
+                thd = max(thd, kn * s[S_AN2] * al / (2.0 - al))
+                if s[S_DIR_T] == 0.0 or dd > thd:
+                    s[S_ALP0] = m0
+                    s[S_ALP0 + 1] = m1
+                    s[S_ALP0 + 2] = m2
+                    s[S_DIR_T] = 1e-9  # anchored now
+                    s[S_REST] = 0.0
+                else:
+                    s[S_DIR_T] += dt_int
+                still = s[S_REST_T] >= p[P_REST_MIN_T] and s[S_DIR_T] >= p[P_REST_MIN_T]
+                if abs(l0) > bmax or abs(l1) > bmax or abs(l2) > bmax:
+                    # still, but reading a rate beyond the bias bound: not used as rest
+                    s[S_REST] = 0.0
+                    if still:
+                        s[S_QBEYOND] = 1.0
+                elif still:
                     s[S_REST] = 1.0
             if s[S_REST] > 0.0:
                 s[S_GS] += gx
@@ -1048,7 +1222,9 @@ def run(
             r = qrotmat(q0, q1, q2, q3)
             flags |= int(s[S_FLAGS])
         else:
-            flags |= int(s[S_FLAGS]) & (FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED)
+            flags |= int(s[S_FLAGS]) & (
+                FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED | FLAG_BIAS_AT_BOUND
+            )
         _write_q(out_q, i, q0, q1, q2, q3, s, lead)
         out_b[i, 0] = s[S_B]
         out_b[i, 1] = s[S_B + 1]

@@ -21,7 +21,10 @@ class FilterParams:
         gyro_noise_rad_s_sqrt_hz: gyro white noise density.
         gyro_bias_rw_rad_s_sqrt_s: gyro bias random walk.
         gyro_bias_init_std_rad_s: prior 1σ of the initial bias.
-        gyro_bias_max_rad_s: the bias estimate is clipped to ±this per axis.
+        gyro_bias_max_rad_s: the bias estimate is clipped to ±this per axis: a property of the
+            sensor (its datasheet's zero-rate offset over temperature, or the configuration);
+            the default, 10 °/s, covers the MEMS gyros we know uncalibrated (EuRoC's ADIS16448
+            has 4.5 °/s on z). Time spent at the bound is counted and flagged, never silent.
         gyro_turn_noise_rad_sqrt_rad: attitude random walk per √(rad turned), from gyro scale and
             misalignment errors (≈ relative error × 1 rad).
         gyro_scale_std_fraction, gyro_scale_tau_s: 1σ of the residual gyro scale error and its
@@ -34,6 +37,12 @@ class FilterParams:
         acc_bias_init_std_m_s2, acc_bias_rw_m_s2_sqrt_s: accelerometer bias prior and random walk
             (observable while the sensor turns; an unestimated bias reads as a tilt error). Off (0)
             by default: on BROAD it measured worse, the residual there is not a constant bias.
+        acc_bias_unmodelled_std_m_s2: 1σ of the accelerometer bias the filter does not estimate
+            (while the bias states are off). It sets where a still sensor's tilt converges (the
+            accelerometer's vertical, off by bias/g), so it is added to the reported tilt 1σ as
+            a consider term (P itself and the estimate are unchanged). 0.1 m/s² (0.6°): typical
+            consumer MEMS uncalibrated (the synthetic SensorModel's figure); set it from
+            `orient calibrate`'s residual once calibrated.
     Motion model (what makes gravity observable during motion)
         velocity_std_m_s: stationary 1σ of horizontal velocity (Ornstein-Uhlenbeck prior).
         velocity_tau_s: its correlation time.
@@ -49,9 +58,26 @@ class FilterParams:
         motion_adapt_max: the largest factor on those variances (16: σ up to 4x).
         zupt_velocity_std_m_s: 1σ of the zero-velocity update while at rest.
         acc_gate: Mahalanobis² beyond which the velocity-prior update is down-weighted.
+    Re-levelling (recovery from a large error)
+        relevel_gate: Mahalanobis² (2 dof) of the angle between the estimated vertical and the
+            low-passed accelerometer's, against the filter's tilt variance plus the low-pass's
+            noise, beyond which a quiet sensor counts as disagreeing.
+        relevel_min_angle_rad: disagreements below this angle never count (an accelerometer's
+            uncalibrated bias is of this order; the gravity updates close such gaps themselves).
+        relevel_time_s: how long the disagreement must last while at rest before the tilt is
+            reset to the accelerometer's vertical (heading kept) and its covariance re-opened.
     Rest detection
         rest_filter_tau_s, rest_gyr_th_rad_s, rest_acc_th_m_s2, rest_min_time_s;
         rest_bias_floor_rad_s: floor of the zero-rate update's 1σ.
+        rest_noise_factor, rest_noise_tau_s: the thresholds adapt to the sensor's noise: each is
+            at least rest_noise_factor × the white-noise variance measured from successive
+            samples (½|x_k − x_{k−1}|², low-passed with rest_noise_tau_s; slow motion hardly moves
+            it), so a noisy sensor at rest still counts as at rest; the zero-rate update's
+            variance uses the same measured noise.
+        rest_dir_th_rad: how far the low-passed accelerometer may turn while the sensor counts
+            as still (raised to what its noise explains): a slow turn about a horizontal axis is
+            not rest, whatever its rate. (A slow turn about the vertical is, to a gyro and an
+            accelerometer, a bias: the gyro bias bound is the only guard.)
     Magnetometer (heading only)
         mag_heading_std_rad, mag_corr_time_s: residual heading disturbance and its correlation time.
         mag_norm_th (relative), mag_dip_th_rad: disturbance thresholds against the accepted field.
@@ -85,13 +111,14 @@ class FilterParams:
     gyro_noise_rad_s_sqrt_hz: float = 0.007 * _DEG
     gyro_bias_rw_rad_s_sqrt_s: float = 0.0005 * _DEG
     gyro_bias_init_std_rad_s: float = 0.5 * _DEG
-    gyro_bias_max_rad_s: float = 3.0 * _DEG
+    gyro_bias_max_rad_s: float = 10.0 * _DEG
     gyro_turn_noise_rad_sqrt_rad: float = 0.002
     gyro_scale_std_fraction: float = 0.0
     gyro_scale_tau_s: float = 1.0
     acc_noise_m_s2_sqrt_hz: float = 0.003
     acc_bias_init_std_m_s2: float = 0.0
     acc_bias_rw_m_s2_sqrt_s: float = 0.0
+    acc_bias_unmodelled_std_m_s2: float = 0.1
     velocity_std_m_s: float = 0.3
     velocity_tau_s: float = 0.2
     position_std_m: float = 0.3
@@ -103,6 +130,9 @@ class FilterParams:
     rest_acc_th_m_s2: float = 0.5
     rest_min_time_s: float = 1.5
     rest_bias_floor_rad_s: float = 0.005 * _DEG
+    rest_noise_factor: float = 10.0
+    rest_noise_tau_s: float = 2.0
+    rest_dir_th_rad: float = 0.3 * _DEG
     mag_heading_std_rad: float = 3.0 * _DEG
     mag_corr_time_s: float = 2.0
     mag_norm_th: float = 0.1
@@ -127,6 +157,9 @@ class FilterParams:
     predict_ahead_s: float = 0.0
     motion_adapt_tau_s: float = 5.0
     motion_adapt_max: float = 16.0
+    relevel_gate: float = 25.0
+    relevel_min_angle_rad: float = 1.5 * _DEG
+    relevel_time_s: float = 0.5
 
     def __post_init__(self) -> None:
         positive = {
@@ -146,6 +179,8 @@ class FilterParams:
             "zupt_velocity_std_m_s",
             "mag_heading_std_rad",
             "motion_adapt_max",
+            "relevel_gate",
+            "rest_noise_tau_s",
         }
         for f in fields(self):
             v = getattr(self, f.name)
@@ -184,6 +219,7 @@ class FilterParams:
         p[L.P_GYR_SCALE_RATE] = 2.0 * self.gyro_scale_std_fraction**2 * self.gyro_scale_tau_s
         p[L.P_ACC_BIAS_INIT] = self.acc_bias_init_std_m_s2
         p[L.P_ACC_BIAS_RW] = self.acc_bias_rw_m_s2_sqrt_s
+        p[L.P_ACC_BIAS_UNMODELLED] = self.acc_bias_unmodelled_std_m_s2
         p[L.P_VEL_STD] = self.velocity_std_m_s
         p[L.P_VEL_TAU] = self.velocity_tau_s
         p[L.P_POS_STD] = self.position_std_m
@@ -219,6 +255,12 @@ class FilterParams:
         p[L.P_PREDICT_AHEAD] = self.predict_ahead_s
         p[L.P_ADAPT_TAU] = self.motion_adapt_tau_s
         p[L.P_ADAPT_MAX] = self.motion_adapt_max
+        p[L.P_RELEVEL_GATE] = self.relevel_gate
+        p[L.P_RELEVEL_MIN_ANGLE] = self.relevel_min_angle_rad
+        p[L.P_RELEVEL_T] = self.relevel_time_s
+        p[L.P_REST_NOISE_FACTOR] = self.rest_noise_factor
+        p[L.P_REST_NOISE_TAU] = self.rest_noise_tau_s
+        p[L.P_REST_DIR_TH] = self.rest_dir_th_rad
         return p
 
 
