@@ -26,7 +26,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 G = 9.80665
-DEFAULT_DIR = ROOT.parent.parent / "shared" / "data" / "real"
+# ../shared beside the checkout (CI, /work/main) or above a worktree: the nearest one up the tree
+DEFAULT_DIR = next(
+    (
+        p / "shared" / "data" / "real"
+        for p in ROOT.parents
+        if (p / "shared" / "data" / "real").is_dir()
+    ),
+    ROOT.parent / "shared" / "data" / "real",
+)
 
 
 @dataclass

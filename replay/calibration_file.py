@@ -98,8 +98,33 @@ def _check_values(path: str, cal: Calibration) -> None:
             )
     for key, (limit, unit) in _BOUNDS.items():
         value = getattr(cal, key)
-        if value is not None and np.max(np.abs(value)) > limit:
+        if value is not None:
+            value = np.abs(value) / _counts_per_unit(path, cal, key)
+        if value is not None and np.max(value) > limit:
             raise ValueError(
-                f"{path}: {key} {np.max(np.abs(value)):.3g} {unit} is beyond any sensor's "
+                f"{path}: {key} {np.max(value):.3g} {unit} is beyond any sensor's "
                 f"range (at most {limit:g} {unit})"
             )
+
+
+# A calibration of raw counts (`orient calibrate --counts`) keeps its biases in counts under the
+# SI names; its [fit] table holds the counts per unit they are judged by.
+_FULL_SCALE = {
+    "gyro_bias_rad_s": "full_scale_gyro_counts_per_rad_s",
+    "acc_bias_m_s2": "full_scale_acc_counts_per_m_s2",
+}
+
+
+def _counts_per_unit(path: str, cal: Calibration, key: str):
+    """1 for an SI calibration; for one of counts, the full scale `key` is in (> 0, finite)."""
+    if cal.fit.get("units") != "counts" or key not in _FULL_SCALE:
+        return 1.0
+    try:
+        k = np.asarray(cal.fit[_FULL_SCALE[key]], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(
+            f"{path}: a calibration of counts needs fit.{_FULL_SCALE[key]} (counts per unit)"
+        ) from None
+    if not (k.ndim <= 1 and k.size in (1, 3) and np.all(np.isfinite(k)) and np.all(k > 0)):
+        raise ValueError(f"{path}: fit.{_FULL_SCALE[key]} must be 1 or 3 finite numbers > 0")
+    return k

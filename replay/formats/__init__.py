@@ -110,6 +110,11 @@ def detect(path: str | os.PathLike[str]) -> str:
             f"{p}: a folder that is neither a ROS 2 bag (metadata.yaml) nor EuRoC (mav0/imu0)"
         )
     suffix = p.suffix.lower()
+    if suffix in (".csv", ".txt") and p.exists():
+        from replay.formats.textlines import check_text_file
+
+        # the look inside a text log reads a line: refuse a device or a binary file first
+        check_text_file(p)
     for f in REGISTRY:
         if suffix in f.shared and f.claims(p):
             return f.name

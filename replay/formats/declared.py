@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from replay.formats import align
+from replay.formats.textlines import check_text_file
 from replay.recording import Recording
 
 G = 9.80665
@@ -247,6 +248,7 @@ def iter_declared(
 def read_declared(path: str | os.PathLike[str], layout=None) -> Recording:
     """The whole table at `path` as a Recording in our units (see `iter_declared`)."""
     path = Path(path)
+    check_text_file(path, "CSV")  # a device or a binary file: one line, before any readline
     if layout is None:
         cells = _header(path)
         layout = cells and layout_from_header(cells)
@@ -310,6 +312,7 @@ def read_numbers(path: str | os.PathLike[str], names: tuple[str, ...]) -> np.nda
     (N, len(names)) float64; a bad cell or a short row is one line naming the file, the line and
     the column (by its name in `names`)."""
     path = Path(path)
+    check_text_file(path, "text table")
     try:
         with open(path, encoding="utf-8-sig") as f:
             first = f.readline()

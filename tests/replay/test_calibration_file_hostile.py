@@ -78,3 +78,26 @@ def test_a_huge_file_is_refused_without_reading_it_all(tmp_path):
         f.truncate(1 << 34)  # sparse: 16 GiB that take no disk
     with pytest.raises(ValueError, match="over"):
         load_calibration(path)
+
+
+def test_a_calibration_of_counts_is_judged_in_its_units(tmp_path):
+    """A counts calibration keeps biases in counts: 30,000 counts at 4,800 counts per rad/s is
+    6 rad/s and loads; the same bias at 100 counts per rad/s is 300 rad/s, beyond any gyro."""
+    import dataclasses
+
+    cal = sample_calibration()
+    path = tmp_path / "counts.toml"
+    fit = dict(units="counts", full_scale_gyro_counts_per_rad_s=4800.0,
+               full_scale_acc_counts_per_m_s2=[414.0, 412.0, 414.0])  # fmt: skip
+    counts = dataclasses.replace(cal, gyro_bias_rad_s=cal.gyro_bias_rad_s * 0 + 30000.0, fit=fit)
+    save_calibration(path, counts)
+    assert load_calibration(path).gyro_bias_rad_s[0] == 30000.0
+    fit["full_scale_gyro_counts_per_rad_s"] = 100.0
+    save_calibration(path, dataclasses.replace(counts, fit=fit))
+    with pytest.raises(ValueError, match="gyro_bias_rad_s 300 rad/s is beyond") as err:
+        load_calibration(path)
+    assert str(path) in str(err.value)
+    fit["full_scale_gyro_counts_per_rad_s"] = -1.0
+    save_calibration(path, dataclasses.replace(counts, fit=fit))
+    with pytest.raises(ValueError, match="full_scale_gyro_counts_per_rad_s must be"):
+        load_calibration(path)
