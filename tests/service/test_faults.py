@@ -92,7 +92,7 @@ def test_a_stalled_sensor_degrades_the_status_and_recovers(tmp_path):
     assert "sensor stalled" in d.log() and "sensor data back" in d.log()
 
 
-def _check_full_disk(recs, st, rec_copy):
+def _check_full_disk(recs, st, rec_copy, log):
     assert st["recording"]["state"] == "failed"
     assert "No space left on device" in st["recording"]["error"]
     assert st["state"] == "ok" and st["rate_hz"] == pytest.approx(500, rel=0.1)
@@ -100,14 +100,20 @@ def _check_full_disk(recs, st, rec_copy):
     failed = np.flatnonzero(recs["flags"] & Status.RECORDING_FAILED)
     assert len(failed) and len(recs) - failed[0] > 300  # publishing went on after the failure
     # What was flushed before the disk filled is all there, without holes.
-    _no_holes(_recorded_ns(rec_copy), recs, minimum=200)
+    _no_holes(_recorded_ns(rec_copy), recs, minimum=200, log=log)
 
 
-def _no_holes(t, recs, minimum):
+def _no_holes(t, recs, minimum, log):
+    """The recording holds exactly the samples published over the span both saw, in order. A
+    gap in time (beyond 3 periods) is allowed only where the chip's FIFO overflowed while the
+    daemon was starved of CPU and it logged so: the chip lost those samples, not the daemon."""
     assert len(t) > minimum
-    assert np.all(np.diff(t) > 0) and np.max(np.diff(t)) < 3 * 2e6
-    published = recs["t_ns"][(recs["t_ns"] >= t[0]) & (recs["t_ns"] <= t[-1])]
-    assert np.isin(published, t).all()
+    assert np.all(np.diff(t) > 0)
+    both = (max(t[0], recs["t_ns"][0]), min(t[-1], recs["t_ns"][-1]))
+    published = recs["t_ns"][(recs["t_ns"] >= both[0]) & (recs["t_ns"] <= both[1])]
+    np.testing.assert_array_equal(t[(t >= both[0]) & (t <= both[1])], published)
+    if np.max(np.diff(t)) >= 3 * 2e6:
+        assert "FIFO overflow" in log.split("msg=publishing", 1)[-1], np.max(np.diff(t))
 
 
 def test_a_full_disk_stops_the_recording_not_the_estimation(tmp_path):
@@ -140,7 +146,7 @@ def test_a_full_disk_stops_the_recording_not_the_estimation(tmp_path):
         shutil.copy(f"{inside}/{side}", tmp_path / side)
         assert d.stop()[0] == 0, d.log()
     assert "recording stopped" in d.log()
-    _check_full_disk(recs, st, copy)
+    _check_full_disk(recs, st, copy, d.log())
 
 
 def test_an_injected_write_error_stops_the_recording_and_keeps_what_was_flushed(tmp_path):
@@ -158,7 +164,7 @@ def test_an_injected_write_error_stops_the_recording_and_keeps_what_was_flushed(
     assert _contiguous(recs)
     (path,) = sorted(rec_dir.glob("*.mcap"))
     # Everything up to the last flush before the fault (1.5 s after start, flushed every 0.2 s).
-    _no_holes(_recorded_ns(path), recs, minimum=500)
+    _no_holes(_recorded_ns(path), recs, minimum=500, log=d.log())
 
 
 def test_a_subscriber_that_stops_reading_stalls_nothing(tmp_path):
