@@ -323,7 +323,9 @@ def replay_log(
         bound = f.params.gyro_bias_max_rad_s
         notes.append(
             f"the gyro-bias estimate was held at its bound (±{np.rad2deg(bound):.3g} °/s) on "
-            f"{at_bound:,} samples: the sensor's bias is larger; raise gyro_bias_max_rad_s"
+            f"{at_bound:,} samples: a still sensor read a steady rate beyond it (a bias that "
+            "large: raise gyro_bias_max_rad_s or calibrate; or a steady turn about the vertical, "
+            "which a gyro and an accelerometer cannot tell from a bias)"
         )
     if est is None:
         raise ValueError(f"{path}: no samples")
@@ -400,7 +402,7 @@ def print_summary(replay: LogReplay, title: str = "", console: Console | None = 
     table.add_column("what")
     table.add_column("value", justify="right")
     table.add_row("samples", f"{replay.samples:,} over {replay.duration_s:.1f} s")
-    table.add_row("speed (read, estimate, write)", f"{replay.samples_per_s / 1e6:.2f} M samples/s")
+    table.add_row("speed (read, estimate, write)", _speed(replay.samples_per_s))
     lost = replay.non_finite or {}
     for key, name in (("gyr", "gyroscope"), ("acc", "accelerometer"), ("mag", "magnetometer")):
         # only that sensor's sample is dropped: say which, not "samples lost"
@@ -416,8 +418,8 @@ def print_summary(replay: LogReplay, title: str = "", console: Console | None = 
     if replay.bias_at_bound:
         table.add_row(
             "[bold red]gyro bias at its bound",
-            f"{100 * replay.bias_at_bound / max(replay.samples, 1):.0f} % of samples: raise "
-            "gyro_bias_max_rad_s to the sensor's zero-rate offset, or calibrate",
+            f"{_share(replay.bias_at_bound, replay.samples)} of samples: a larger bias (raise "
+            "gyro_bias_max_rad_s, or calibrate) or a steady turn about the vertical",
         )
     std = np.rad2deg(replay.final_std)
     table.add_row("final attitude 1σ °", np.array2string(std, precision=3, suppress_small=True))
@@ -441,3 +443,16 @@ def print_summary(replay: LogReplay, title: str = "", console: Console | None = 
             f"{1e3 * replay.gyro_delay_s:.2f} ms (predict_ahead_s = {replay.predict_ahead_s:.6f})",
         )
     console.print(table)
+
+
+def _share(part: int, whole: int) -> str:
+    """`part` of `whole` as a percentage that is never "0 %" for a part that is not zero."""
+    pct = 100 * part / max(whole, 1)
+    return f"{pct:.0f} %" if pct >= 1 or part == 0 else f"{pct:.2g} %"
+
+
+def _speed(samples_per_s: float) -> str:
+    """Samples a second in M, or in k where a slow reader (a ROS 1 bag, a ULog) gives few."""
+    if samples_per_s >= 1e5:
+        return f"{samples_per_s / 1e6:.2f} M samples/s"
+    return f"{samples_per_s / 1e3:.3g} k samples/s"
