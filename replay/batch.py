@@ -43,6 +43,9 @@ class ReplayOptions:
     layout: str | None = None  # a declared CSV layout: a built-in, a .toml or key=value; ...
     instance: int | None = None  # ulog / ardupilot: which IMU instance
     mag_instance: int | None = None  # ulog / ardupilot: which magnetometer instance
+    frame_id: str = "imu_link"  # MCAP outputs: the sensor's frame in every header
+    world: str = "enu"  # MCAP outputs: orientations in "enu" or "ned"
+    tf: bool = True  # MCAP outputs: /tf, the estimate as a transform
 
 
 def expand(inputs: list[str]) -> list[str]:
@@ -119,6 +122,7 @@ def replay_one(
             for k in ("layout", "instance", "mag_instance")
             if getattr(options, k) is not None
         },
+        mcap_options={"frame_id": options.frame_id, "world": options.world, "tf": options.tf},
     )
     if plot:
         from replay import plots

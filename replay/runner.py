@@ -197,6 +197,7 @@ def replay_log(
     progress: bool = True,
     threads: bool = True,
     reader_options: dict | None = None,
+    mcap_options: dict | None = None,
 ) -> LogReplay:
     """Replay the log at `path`, streaming (the smoother, `offline`, needs the whole log in memory).
 
@@ -204,7 +205,8 @@ def replay_log(
     receives the samples and estimates chunk by chunk. With `threads`, reading (and checking) runs
     a chunk or two ahead of the filter and writing a chunk or two behind it, each in a thread
     (`replay.pipeline`); the results and the output are the same as without. `reader_options`
-    go to the format's reader (`layout`, `instance`, `mag_instance`: see `replay.formats.read`).
+    go to the format's reader (`layout`, `instance`, `mag_instance`: see `replay.formats.read`);
+    `mcap_options` (`frame_id`, `world`, `tf`) to an MCAP output's writer.
     """
     from replay import formats, pipeline
 
@@ -262,7 +264,7 @@ def replay_log(
             warnings.catch_warnings(record=True) as caught,
         ):
             warnings.simplefilter("always")  # a reader's warning (a cut-off file) becomes a note
-            writer = formats.open_writer(output) if output else None
+            writer = formats.open_writer(output, **(mcap_options or {})) if output else None
             checked = _checked(chunks, path)
             if threads and not offline:
                 # Read and check ahead, write behind, each in its own thread (replay.pipeline).

@@ -144,6 +144,11 @@ def _add_replay(sub) -> None:
     p.add_argument(
         "--suffix", default=".csv", choices=(".csv", ".mcap"), help="output type for many logs"
     )
+    p.add_argument("--frame-id", help="MCAP output: the sensor's frame_id (default imu_link)")
+    p.add_argument(
+        "--world", choices=("enu", "ned"), help="MCAP output: orientations in ENU (default) or NED"
+    )
+    p.add_argument("--no-tf", action="store_true", help="MCAP output: leave out /tf")
     p.set_defaults(run=_run_replay)
 
 
@@ -228,6 +233,17 @@ def _run_replay(args) -> int:
                 f"use one of {', '.join(sorted(kinds))}"
             )
     many = len(paths) > 1 or len(args.logs) > 1 or any(c in args.logs[0] for c in "*?[")
+    frames = {"--frame-id": args.frame_id, "--world": args.world, "--no-tf": args.no_tf or None}
+    given = [flag for flag, value in frames.items() if value is not None]
+    mcap_out = (
+        (args.suffix == ".mcap") if many else str(args.output or "").lower().endswith(".mcap")
+    )
+    if given and not mcap_out:
+        raise ValueError(
+            f"{', '.join(given)}: only for an MCAP output (-o OUT.mcap, --suffix .mcap)"
+        )
+    if args.frame_id is not None and (not args.frame_id.strip() or "\x00" in args.frame_id):
+        raise ValueError(f"--frame-id: a frame name is needed, got {args.frame_id!r}")
     # the daemon's own parameters first (a replay then reproduces the live estimates), --filter on top
     params = tuple({**dict(_recorded_params(paths)), **dict(_filter_params(args.filter))}.items())
     options = batch.ReplayOptions(
@@ -248,6 +264,9 @@ def _run_replay(args) -> int:
         layout=args.layout,
         instance=args.instance,
         mag_instance=args.mag_instance,
+        frame_id=args.frame_id or "imu_link",
+        world=args.world or "enu",
+        tf=not args.no_tf,
     )
     if not many:
         summary, replay = batch.replay_one(paths[0], options, args.output, args.plot, progress=True)

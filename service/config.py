@@ -10,7 +10,7 @@ calibration file that does not exist, unknown filter parameters.
     [calibration]   file = "calibration.toml"
     [filter]        any `estimator.OrientationFilter` keyword argument (units in the names)
     [publish]       endpoint, control, send_hwm, history_s, status_interval_s, foxglove_port
-    [record]        dir, rotate_mb, rotate_s, flush_s, queue_batches
+    [record]        dir, rotate_mb, rotate_s, flush_s, queue_batches, frame_id, world, tf
     [service]       stall_s, log_format, log_level
 
 See README.md, "The daemon" for the reference with defaults.
@@ -155,6 +155,9 @@ class RecordConfig:
     rotate_s: float = 3600.0
     flush_s: float = 0.5
     queue_batches: int = 1000
+    frame_id: str = "imu_link"  # the sensor's frame in every header; base_link -> it on /tf_static
+    world: str = "enu"  # orientations in "enu" (REP-103) or "ned"
+    tf: bool = True  # /tf: world -> base_link, the estimate
 
 
 @dataclass(frozen=True)
@@ -532,7 +535,20 @@ def _record(source: str, table: dict, base: Path) -> RecordConfig:
         rotate_s=s.number("rotate_s", d.rotate_s, "s", positive=True, maximum=LONG_S),
         flush_s=flush,
         queue_batches=s.integer("queue_batches", d.queue_batches, minimum=1, maximum=1_000_000),
+        frame_id=_frame_name(s, "frame_id", d.frame_id),
+        world=s.string("world", d.world, choices=("enu", "ned")),
+        tf=s.boolean("tf", d.tf),
     )
+
+
+def _frame_name(s: _Section, key: str, default: str) -> str:
+    """A tf frame name: not empty, no spaces or NUL, not the body's own `base_link`."""
+    v = s.string(key, default)
+    if not v or any(c.isspace() or c == "\x00" for c in v) or v.startswith("/"):
+        s.fail(key, f"must be a frame name like 'imu_link' (no spaces, no leading '/'), got {v!r}")
+    if v == "base_link":
+        s.fail(key, "'base_link' is the body's frame; the mounting goes base_link -> this frame")
+    return v
 
 
 def _service(source: str, table: dict) -> ServiceConfig:

@@ -663,13 +663,20 @@ class Daemon:
         self._sat_unlogged, self._sat_peak = 0, [0.0, 0.0]
         self._next_sat_log = now + SATURATION_LOG_S
 
+    def _mounting_matrix(self) -> list:
+        from drivers.mounting import parse_mounting
+
+        return parse_mounting(self.cfg.mounting).tolist()
+
     def _segment_meta(self) -> dict:
         cal = self.cfg.calibration.file
         return {
             "sensor": self.sensor_desc,
             "calibration": None if cal is None else str(cal),
             "mounting": _plain(self.cfg.mounting) if self.cfg.mounting is not None else None,
-            "note": "samples are after mounting and calibration: what the filter consumed",
+            "mounting_matrix": self._mounting_matrix(),  # v_body = R v_sensor; /tf_static too
+            "note": "/imu/data_raw: calibrated samples in the sensor's axes (before mounting); "
+            "the mounting is /tf_static base_link -> frame_id",
         }
 
     def _publish_status(self) -> None:

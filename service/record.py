@@ -5,8 +5,10 @@ recorder thread writes it with `replay.formats.mcap.McapWriter`, finishes the op
 fsyncs every `flush_s` (<= 1 s), so after SIGKILL or a power cut the file reads back up to its last
 flush. Files rotate by size or age into `orient-YYYYmmddTHHMMSS-NNNN.mcap`.
 
-What is recorded is what the filter consumed: `/imu/data_raw` (and `/imu/mag`) hold the samples
-after mounting and calibration, `/imu/data` and `/tf` the estimates. Beside each file, a
+What is recorded is what the filter consumed, in REP-145's frames: `/imu/data_raw` (and
+`/imu/mag`) hold the calibrated samples in the sensor's axes (before mounting), the mounting is
+`/tf_static` `base_link -> frame_id`, `/imu/data` the estimate (the sensor frame's orientation)
+and `/tf` (`world -> base_link`, optional) the body's. Beside each file, a
 `.segment.json` sidecar holds the filter's state just before the file's first sample and the time
 origin the daemon fed the filter (`t0_ns`), so any segment replays to the live estimates exactly
 (`replay_segment`); the first segment of a run also replays exactly with plain `orient replay`.
@@ -260,7 +262,15 @@ class Recorder:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, sidecar)
-        self._writer = McapWriter(path, **_imu_covariances(seg))
+        self._writer = McapWriter(
+            path,
+            frame_id=self.cfg.frame_id,
+            world=self.cfg.world,
+            tf=self.cfg.tf,
+            # the samples are the body's: the file keeps the sensor's, and the mounting on /tf_static
+            mounting=(seg.meta or {}).get("mounting_matrix") or np.eye(3),
+            **_imu_covariances(seg),
+        )
         self._opened_at = time.monotonic()
         self.files.append(str(path))
         log.info("recording", extra=kv(file=str(path), segment=self._seq))
@@ -364,6 +374,14 @@ def read_estimates(path) -> dict[str, np.ndarray]:
     # The covariance is about the world's axes (R Σ Rᵀ); the filter's 1σ is about the body's.
     from estimator import rotation
 
+    side = Path(path).with_suffix(".segment.json")
+    mount = None
+    if side.is_file():
+        mount = json.loads(side.read_text()).get("mounting_matrix")
+    if mount is not None:  # /imu/data is the sensor frame's: back to the body's (q_s ⊗ q̄_mount)
+        m = np.asarray(mount, dtype=np.float64)
+        v["quat"] = rotation.multiply(v["quat"], rotation.conjugate(rotation.from_matrix(m)))
+        v["angular_velocity"] = v["angular_velocity"] @ m.T
     cov = v["orientation_covariance"].reshape(-1, 3, 3)
     r = rotation.to_matrix(v["quat"])
     std = np.sqrt(np.einsum("nji,njk,nki->ni", r, cov, r))

@@ -209,9 +209,10 @@ def write(
         write_mcap(path, recording, estimate)
 
 
-def open_writer(path: str | os.PathLike[str], format: str | None = None):
+def open_writer(path: str | os.PathLike[str], format: str | None = None, **mcap_options):
     """A writer of recordings with their estimates, chunk by chunk: `w.write(recording, estimate)`
-    per chunk, then `w.close()` (or `with`). Each chunk reaches the disk before the next."""
+    per chunk, then `w.close()` (or `with`). Each chunk reaches the disk before the next.
+    `mcap_options` (`frame_id`, `world`, `tf`) go to an MCAP writer; a CSV has no frames."""
     try:
         if _writable(path, format) == "csv":
             from replay.formats.csv import EstimatesCsvWriter
@@ -219,7 +220,7 @@ def open_writer(path: str | os.PathLike[str], format: str | None = None):
             return EstimatesCsvWriter(path)
         from replay.formats.mcap import EstimatesMcapWriter
 
-        return EstimatesMcapWriter(path)
+        return EstimatesMcapWriter(path, **mcap_options)
     except OSError as exc:
         raise unwritable(path, exc) from None
 

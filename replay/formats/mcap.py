@@ -28,7 +28,8 @@ from replay.formats import align, mcap_bulk, ros_cdr
 from replay.recording import Recording
 
 RAW, MAG, ESTIMATE, TF, TRUTH = "/imu/data_raw", "/imu/mag", "/imu/data", "/tf", "/imu/truth"
-FRAME, WORLD = "imu_link", "world"
+TF_STATIC = "/tf_static"
+FRAME, WORLD, BASE = "imu_link", "world", "base_link"
 UT_PER_T = 1e6
 
 _TYPE_OF = {
@@ -36,6 +37,7 @@ _TYPE_OF = {
     MAG: "sensor_msgs/msg/MagneticField",
     ESTIMATE: "sensor_msgs/msg/Imu",
     TF: "tf2_msgs/msg/TFMessage",
+    TF_STATIC: "tf2_msgs/msg/TFMessage",
     TRUTH: "geometry_msgs/msg/QuaternionStamped",
 }
 
@@ -119,18 +121,39 @@ class McapWriter:
         world: str = "enu",
         gyro_cov=None,
         acc_cov=None,
+        tf: bool = True,
+        mounting=None,
     ) -> None:
         """`frame_id`: the sensor's frame in every header (REP-145's `imu_link`); `world`: the
         frame orientations are given in, "enu" (REP-103) or "ned" (its `world_ned` frame, the
         orientation and its covariance turned into NED); `gyro_cov`, `acc_cov`: (3, 3) covariance
         of one gyro (rad²/s²) and accelerometer (m²/s⁴) sample (`noise_covariances`), written in
-        both Imu topics; without them they are all zeros, "unknown" in sensor_msgs/Imu."""
+        both Imu topics; without them they are all zeros, "unknown" in sensor_msgs/Imu. `tf`:
+        write `/tf` (the estimate as a transform) or not.
+
+        `mounting` (anything `drivers.mounting.parse_mounting` takes, v_body = R v_sensor): the
+        samples given are in the body frame; the file then holds them as the sensor reported them
+        (REP-145: `/imu/data_raw` and `/imu/mag` in `frame_id`'s axes, R^T v), the mounting once
+        as a static transform `base_link -> frame_id` on `/tf_static`, `/tf` as
+        `world -> base_link`, and `/imu/data` as REP-145 has it, the orientation of `frame_id`
+        (q_body ⊗ q_mount) with its rate and acceleration in `frame_id`'s axes. Readers of the
+        file (`read_mcap`) turn the samples back into the body frame with that transform."""
         if world not in WORLDS:
             raise ValueError(f"world frame must be one of {', '.join(WORLDS)}, got {world!r}")
         if not isinstance(frame_id, str) or not frame_id or "\x00" in frame_id:
             raise ValueError(f"frame_id must be a non-empty frame name, got {frame_id!r}")
+        if mounting is not None and frame_id == BASE:
+            raise ValueError(f"frame_id {BASE!r} is the body's frame; name the sensor's frame")
         self.path = os.fspath(path)
         self.world = world
+        self.tf = bool(tf)
+        self._mount = None  # (R sensor-to-body (3, 3), q_mount [w, x, y, z]) with a mounting
+        if mounting is not None:
+            from drivers.mounting import parse_mounting
+            from estimator import rotation
+
+            r = parse_mounting(mounting)
+            self._mount = (r, rotation.from_matrix(r))
         self._writer = mcap_bulk.BulkWriter(
             self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
             workers=workers,
@@ -143,7 +166,11 @@ class McapWriter:
             ESTIMATE: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": frame_id}),
             MAG: ros_cdr.Layout.build(ros_cdr.MAGNETIC_FIELD, {"frame_id": frame_id}),
             TF: ros_cdr.Layout.build(
-                ros_cdr.TF_MESSAGE, {"frame_id": world_frame, "child_frame_id": frame_id}
+                ros_cdr.TF_MESSAGE,
+                {"frame_id": world_frame, "child_frame_id": BASE if self._mount else frame_id},
+            ),
+            TF_STATIC: ros_cdr.Layout.build(
+                ros_cdr.TF_MESSAGE, {"frame_id": BASE, "child_frame_id": frame_id}
             ),
             TRUTH: ros_cdr.Layout.build(ros_cdr.QUATERNION_STAMPED, {"frame_id": world_frame}),
         }
@@ -174,9 +201,25 @@ class McapWriter:
     def _put(self, topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray]) -> None:
         self._writer.add_encoded(self._channel(topic), t_ns, self._layouts[topic], values)
 
+    def _static(self, t_ns: np.ndarray) -> None:
+        """The mounting as `/tf_static` once, before the first sample (readers meet it first)."""
+        if self._mount is not None and TF_STATIC not in self._channels and t_ns.size:
+            self._put(
+                TF_STATIC, t_ns[:1], {"quat": self._mount[1][None], "translation": np.zeros(3)}
+            )
+
+    def _to_sensor(self, v):
+        """(N, 3) body-frame vectors in the sensor's axes: R^T v (row-wise v @ R)."""
+        if v is None or self._mount is None:
+            return v
+        return np.asarray(v, dtype=np.float64) @ self._mount[0]
+
     def write_raw(self, t_ns, gyr, acc, mag=None, truth_quat=None) -> None:
-        """Raw samples: t_ns (N,) int64, gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT."""
+        """Raw samples: t_ns (N,) int64, gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT, in the
+        body frame (the sensor's when there is no mounting)."""
         t_ns = np.asarray(t_ns, dtype=np.int64)
+        self._static(t_ns)
+        gyr, acc, mag = self._to_sensor(gyr), self._to_sensor(acc), self._to_sensor(mag)
         if mag is not None:
             self._put(MAG, t_ns, {"magnetic_field": np.asarray(mag) / UT_PER_T})
         cov = np.zeros(9)
@@ -202,8 +245,15 @@ class McapWriter:
         than left at zeros that a consumer (robot_localization, say) would take for data. The
         orientation covariance is given about the world's axes (`world_covariance`)."""
         t_ns = np.asarray(t_ns, dtype=np.int64)
+        self._static(t_ns)
         quat = self._to_world(np.asarray(quat, dtype=np.float64))
-        cov = world_covariance(quat, attitude_std, attitude_cov)
+        cov = world_covariance(quat, attitude_std, attitude_cov)  # world axes: any frame's
+        body_quat = quat
+        if self._mount is not None:  # REP-145: the orientation of the sensor's frame
+            from estimator import rotation
+
+            quat = rotation.multiply(quat, self._mount[1])
+            rate, acc = self._to_sensor(rate), self._to_sensor(acc)
         values = {"quat": quat, "orientation_covariance": cov}
         unknown = np.zeros(9)
         unknown[0] = -1.0
@@ -215,7 +265,8 @@ class McapWriter:
                 if f"{name}_covariance" in self._noise:
                     values[f"{name}_covariance"] = self._noise[f"{name}_covariance"]
         self._put(ESTIMATE, t_ns, values)
-        self._put(TF, t_ns, {"quat": quat})
+        if self.tf:
+            self._put(TF, t_ns, {"quat": body_quat})
 
     def _to_world(self, quat: np.ndarray) -> np.ndarray:
         """Body-to-ENU orientations as body-to-`self.world`."""
@@ -261,11 +312,13 @@ class EstimatesMcapWriter:
         frame_id: str = FRAME,
         world: str = "enu",
         noise=None,
+        tf: bool = True,
     ) -> None:
         """`noise`: the `FilterParams` whose noise densities give the rate and acceleration
-        covariances (`noise_covariances`, at the first chunk's rate), the defaults if None."""
+        covariances (`noise_covariances`, at the first chunk's rate), the defaults if None;
+        `frame_id`, `world`, `tf`: as `McapWriter`'s."""
         self._writer = McapWriter(
-            path, level=level, workers=workers, frame_id=frame_id, world=world
+            path, level=level, workers=workers, frame_id=frame_id, world=world, tf=tf
         )  # opened now: a place we cannot write is said before any work
         self._noise = noise
         self._noise_set = False
@@ -304,17 +357,23 @@ def write_mcap(
     frame_id: str = FRAME,
     world: str = "enu",
     noise=None,
+    tf: bool = True,
+    mounting=None,
 ) -> None:
     """Write a whole recording (and optionally its estimate) as MCAP, `batch` samples of every
     topic at a time, so a streaming reader finds the topics side by side in the file. `frame_id`,
-    `world`, `noise`: as `EstimatesMcapWriter`'s."""
+    `world`, `noise`, `tf`: as `EstimatesMcapWriter`'s; `mounting`: as `McapWriter`'s (the
+    recording's samples are then in the body frame)."""
     t_ns = _t_ns(recording)
 
     def part(a, i, j):
         return None if a is None else a[i:j]
 
     gyro_cov, acc_cov = noise_covariances(_rate_hz(recording), noise)
-    with McapWriter(path, frame_id=frame_id, world=world, gyro_cov=gyro_cov, acc_cov=acc_cov) as w:
+    with McapWriter(
+        path, frame_id=frame_id, world=world, gyro_cov=gyro_cov, acc_cov=acc_cov, tf=tf,
+        mounting=mounting,
+    ) as w:  # fmt: skip
         for i in range(0, len(recording), batch):
             j = min(i + batch, len(recording))
             w.write_raw(
@@ -577,6 +636,30 @@ _NEEDED = {
 }
 
 
+def _mounting_of(payloads) -> np.ndarray | None:
+    """The rotation of a `base_link -> sensor` transform on /tf_static (sensor-to-body, (3, 3)),
+    None when the messages hold none."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from estimator import rotation
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    rows = payloads if isinstance(payloads, list) else [r.tobytes() for r in payloads]
+    for p in rows:
+        try:
+            msg = store.deserialize_cdr(bytes(p), "tf2_msgs/msg/TFMessage")
+        except Exception:  # damaged: the samples are read as they are, with a note
+            warnings.warn("a /tf_static message does not decode; no mounting applied", stacklevel=3)
+            continue
+        for tr in msg.transforms:
+            if tr.header.frame_id == BASE:
+                r = tr.transform.rotation
+                q = np.array([r.w, r.x, r.y, r.z])
+                if np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1.0) < 1e-3:
+                    return rotation.to_matrix(q / np.linalg.norm(q))
+    return None
+
+
 def read_mcap(
     path: str | os.PathLike[str], topic: str | None = None, mag_topic: str | None = None
 ) -> Recording:
@@ -621,11 +704,20 @@ def iter_mcap(
         kinds[mag_name] = ("mag", "sensor_msgs/msg/MagneticField")
     if TRUTH in topics:
         kinds[TRUTH] = ("truth", "geometry_msgs/msg/QuaternionStamped")
+    if TF_STATIC in topics:
+        kinds[TF_STATIC] = ("static", "tf2_msgs/msg/TFMessage")
     meta = {"source": path, "format": "mcap", "topic": imu_topic}
-    aligner = align.Aligner((k for k, _ in kinds.values()), samples, meta)
+    aligner = align.Aligner((k for k, _ in kinds.values() if k != "static"), samples, meta)
     count = 0
+    mount = None  # sensor-to-body (3, 3), from /tf_static: the samples are then the sensor's
     for tp, _, _, payloads in _messages(path, wanted=kinds.__contains__):
         stream, typename = kinds[tp]
+        if stream == "static":
+            if mount is None:
+                mount = _mounting_of(payloads)
+                if mount is not None:
+                    meta["mounting"] = mount.tolist()
+            continue
         try:
             t_ns, v = decode_batch(typename, payloads, _NEEDED[stream])
         except Exception as exc:  # rosbags' deserialiser on bytes that are not its type
@@ -636,10 +728,14 @@ def iter_mcap(
             )
             continue
         if stream == "imu":
-            aligner.add("imu", t_ns, v["angular_velocity"], v["linear_acceleration"])
+            gyr, acc = v["angular_velocity"], v["linear_acceleration"]
+            if mount is not None:  # v_body = R v_sensor
+                gyr, acc = gyr @ mount.T, acc @ mount.T
+            aligner.add("imu", t_ns, gyr, acc)
             count += t_ns.size
         elif stream == "mag":
-            aligner.add("mag", t_ns, v["magnetic_field"] * UT_PER_T)
+            mag = v["magnetic_field"] * UT_PER_T
+            aligner.add("mag", t_ns, mag if mount is None else mag @ mount.T)
         else:
             aligner.add("truth", t_ns, v["quat"])
         yield from aligner.chunks()
