@@ -103,20 +103,28 @@ def noise_covariances(rate_hz: float, params=None) -> tuple[np.ndarray, np.ndarr
     return np.eye(3) * gyro, np.eye(3) * acc
 
 
-class McapWriter:
-    """Streaming writer: call `write_raw` / `write_estimates` per batch, then `close` (or use it as
-    a context manager). Messages are packed a batch at a time (`mcap_bulk`); chunks are about
-    `chunk_bytes`, and `flush` ends the chunk under way, so a file cut short loses only what came
-    after the last flush.
+class RosMessages:
+    """The frames, layouts and conversions of our ROS 2 messages, without a file: what
+    `McapWriter` writes and the live Foxglove view sends (`encode` gives the CDR bytes).
+
+    `frame_id`: the sensor's frame in every header (REP-145's `imu_link`); `world`: the frame
+    orientations are given in, "enu" (REP-103) or "ned" (its `world_ned` frame, the orientation
+    and its covariance turned into NED); `gyro_cov`, `acc_cov`: (3, 3) covariance of one gyro
+    (rad²/s²) and accelerometer (m²/s⁴) sample (`noise_covariances`), written in both Imu topics;
+    without them they are all zeros, "unknown" in sensor_msgs/Imu. `tf`: write `/tf` (the
+    estimate as a transform) or not.
+
+    `mounting` (anything `drivers.mounting.parse_mounting` takes, v_body = R v_sensor): the
+    samples given are in the body frame; the messages then hold them as the sensor reported them
+    (REP-145: `/imu/data_raw` and `/imu/mag` in `frame_id`'s axes, R^T v), the mounting as a
+    static transform `base_link -> frame_id` on `/tf_static`, `/tf` as `world -> base_link`,
+    and `/imu/data` as REP-145 has it, the orientation of `frame_id` (q_body ⊗ q_mount) with its
+    rate and acceleration in `frame_id`'s axes. Readers of a file (`read_mcap`) turn the samples
+    back into the body frame with that transform.
     """
 
     def __init__(
         self,
-        path: str | os.PathLike[str],
-        chunk_bytes: int = 1 << 20,
-        compression: str = "zstd",
-        level: int = 1,
-        workers: int = 0,
         frame_id: str = FRAME,
         world: str = "enu",
         gyro_cov=None,
@@ -124,27 +132,13 @@ class McapWriter:
         tf: bool = True,
         mounting=None,
     ) -> None:
-        """`frame_id`: the sensor's frame in every header (REP-145's `imu_link`); `world`: the
-        frame orientations are given in, "enu" (REP-103) or "ned" (its `world_ned` frame, the
-        orientation and its covariance turned into NED); `gyro_cov`, `acc_cov`: (3, 3) covariance
-        of one gyro (rad²/s²) and accelerometer (m²/s⁴) sample (`noise_covariances`), written in
-        both Imu topics; without them they are all zeros, "unknown" in sensor_msgs/Imu. `tf`:
-        write `/tf` (the estimate as a transform) or not.
-
-        `mounting` (anything `drivers.mounting.parse_mounting` takes, v_body = R v_sensor): the
-        samples given are in the body frame; the file then holds them as the sensor reported them
-        (REP-145: `/imu/data_raw` and `/imu/mag` in `frame_id`'s axes, R^T v), the mounting once
-        as a static transform `base_link -> frame_id` on `/tf_static`, `/tf` as
-        `world -> base_link`, and `/imu/data` as REP-145 has it, the orientation of `frame_id`
-        (q_body ⊗ q_mount) with its rate and acceleration in `frame_id`'s axes. Readers of the
-        file (`read_mcap`) turn the samples back into the body frame with that transform."""
         if world not in WORLDS:
             raise ValueError(f"world frame must be one of {', '.join(WORLDS)}, got {world!r}")
         if not isinstance(frame_id, str) or not frame_id or "\x00" in frame_id:
             raise ValueError(f"frame_id must be a non-empty frame name, got {frame_id!r}")
         if mounting is not None and frame_id == BASE:
             raise ValueError(f"frame_id {BASE!r} is the body's frame; name the sensor's frame")
-        self.path = os.fspath(path)
+        self.frame_id = frame_id
         self.world = world
         self.tf = bool(tf)
         self._mount = None  # (R sensor-to-body (3, 3), q_mount [w, x, y, z]) with a mounting
@@ -154,12 +148,6 @@ class McapWriter:
 
             r = parse_mounting(mounting)
             self._mount = (r, rotation.from_matrix(r))
-        self._writer = mcap_bulk.BulkWriter(
-            self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
-            workers=workers,
-        )  # fmt: skip
-        self._channels: dict[str, int] = {}
-        self._schemas: dict[str, int] = {}
         world_frame = WORLDS[world]
         self._layouts = {
             RAW: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": frame_id}),
@@ -177,6 +165,11 @@ class McapWriter:
         self._noise: dict[str, np.ndarray] = {}
         self.set_noise_covariances(gyro_cov, acc_cov)
 
+    @property
+    def mounted(self) -> bool:
+        """True when there is a mounting: `/tf_static` then holds it."""
+        return self._mount is not None
+
     def set_noise_covariances(self, gyro_cov, acc_cov) -> None:
         """The (3, 3) covariances written with the samples from now on (None: all zeros)."""
         noise = {}
@@ -188,25 +181,14 @@ class McapWriter:
                 noise[f"{name}_covariance"] = cov.reshape(9)
         self._noise = noise
 
-    def _channel(self, topic: str) -> int:
-        if topic not in self._channels:
-            typename = _TYPE_OF[topic]
-            if typename not in self._schemas:
-                self._schemas[typename] = self._writer.add_schema(
-                    typename, "ros2msg", _msgdef(typename)
-                )
-            self._channels[topic] = self._writer.add_channel(topic, "cdr", self._schemas[typename])
-        return self._channels[topic]
+    def encode(self, topic: str, t_ns, values: dict) -> list[bytes]:
+        """One CDR payload per stamp of `t_ns` (N,) for `topic`, from `values` (as `_put`'s)."""
+        rows = self._layouts[topic].encode(np.atleast_1d(np.asarray(t_ns, np.int64)), values)
+        return [row.tobytes() for row in rows]
 
-    def _put(self, topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray]) -> None:
-        self._writer.add_encoded(self._channel(topic), t_ns, self._layouts[topic], values)
-
-    def _static(self, t_ns: np.ndarray) -> None:
-        """The mounting as `/tf_static` once, before the first sample (readers meet it first)."""
-        if self._mount is not None and TF_STATIC not in self._channels and t_ns.size:
-            self._put(
-                TF_STATIC, t_ns[:1], {"quat": self._mount[1][None], "translation": np.zeros(3)}
-            )
+    def static_values(self) -> dict:
+        """`/tf_static`'s fields: the mounting, base_link -> frame_id (needs a mounting)."""
+        return {"quat": self._mount[1][None], "translation": np.zeros(3)}
 
     def _to_sensor(self, v):
         """(N, 3) body-frame vectors in the sensor's axes: R^T v (row-wise v @ R)."""
@@ -214,14 +196,10 @@ class McapWriter:
             return v
         return np.asarray(v, dtype=np.float64) @ self._mount[0]
 
-    def write_raw(self, t_ns, gyr, acc, mag=None, truth_quat=None) -> None:
-        """Raw samples: t_ns (N,) int64, gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT, in the
-        body frame (the sensor's when there is no mounting)."""
-        t_ns = np.asarray(t_ns, dtype=np.int64)
-        self._static(t_ns)
+    def raw_values(self, gyr, acc, mag=None) -> tuple[dict, dict | None]:
+        """`/imu/data_raw`'s and `/imu/mag`'s fields (None without mag) from body-frame samples:
+        gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT."""
         gyr, acc, mag = self._to_sensor(gyr), self._to_sensor(acc), self._to_sensor(mag)
-        if mag is not None:
-            self._put(MAG, t_ns, {"magnetic_field": np.asarray(mag) / UT_PER_T})
         cov = np.zeros(9)
         cov[0] = -1.0  # REP 145: orientation not provided
         values = {
@@ -229,23 +207,14 @@ class McapWriter:
             "angular_velocity": gyr,
             "linear_acceleration": acc,
         }
-        self._put(RAW, t_ns, {**values, **self._noise})
-        if truth_quat is not None:
-            self._put(TRUTH, t_ns, {"quat": self._to_world(np.asarray(truth_quat))})
+        mag_values = None if mag is None else {"magnetic_field": np.asarray(mag) / UT_PER_T}
+        return {**values, **self._noise}, mag_values
 
-    def write_estimates(
-        self, t_ns, quat, attitude_std, rate=None, acc=None, attitude_cov=None
-    ) -> None:
-        """Estimates: quat (N, 4) [w, x, y, z], attitude_std (N, 3) rad; rate (N, 3) rad/s, the
-        bias-corrected body rate, and acc (N, 3) m/s², the measured specific force, when known;
-        attitude_cov (N, 3, 3) rad², the local error's full covariance, when the filter gives it.
-
-        As `imu_filter_madgwick` and REP 145 have it, /imu/data carries the rate and acceleration
-        beside the orientation; a field not given is marked unknown (covariance[0] = -1) rather
-        than left at zeros that a consumer (robot_localization, say) would take for data. The
-        orientation covariance is given about the world's axes (`world_covariance`)."""
-        t_ns = np.asarray(t_ns, dtype=np.int64)
-        self._static(t_ns)
+    def estimate_values(
+        self, quat, attitude_std, rate=None, acc=None, attitude_cov=None
+    ) -> tuple[dict, np.ndarray]:
+        """`/imu/data`'s fields and `/tf`'s quaternion (the body's, in `world`): see
+        `McapWriter.write_estimates` for the arguments."""
         quat = self._to_world(np.asarray(quat, dtype=np.float64))
         cov = world_covariance(quat, attitude_std, attitude_cov)  # world axes: any frame's
         body_quat = quat
@@ -264,9 +233,7 @@ class McapWriter:
                 values[name] = value
                 if f"{name}_covariance" in self._noise:
                     values[f"{name}_covariance"] = self._noise[f"{name}_covariance"]
-        self._put(ESTIMATE, t_ns, values)
-        if self.tf:
-            self._put(TF, t_ns, {"quat": body_quat})
+        return values, body_quat
 
     def _to_world(self, quat: np.ndarray) -> np.ndarray:
         """Body-to-ENU orientations as body-to-`self.world`."""
@@ -275,6 +242,87 @@ class McapWriter:
         from estimator import rotation
 
         return rotation.multiply(ENU_TO_NED, quat)
+
+
+class McapWriter(RosMessages):
+    """Streaming writer: call `write_raw` / `write_estimates` per batch, then `close` (or use it as
+    a context manager). Messages are packed a batch at a time (`mcap_bulk`); chunks are about
+    `chunk_bytes`, and `flush` ends the chunk under way, so a file cut short loses only what came
+    after the last flush. `frame_id`, `world`, `gyro_cov`, `acc_cov`, `tf`, `mounting`: as
+    `RosMessages`'s (with a mounting, the mounting is `/tf_static`'s one message, before the
+    first sample).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        chunk_bytes: int = 1 << 20,
+        compression: str = "zstd",
+        level: int = 1,
+        workers: int = 0,
+        frame_id: str = FRAME,
+        world: str = "enu",
+        gyro_cov=None,
+        acc_cov=None,
+        tf: bool = True,
+        mounting=None,
+    ) -> None:
+        super().__init__(frame_id, world, gyro_cov, acc_cov, tf, mounting)
+        self.path = os.fspath(path)
+        self._writer = mcap_bulk.BulkWriter(
+            self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
+            workers=workers,
+        )  # fmt: skip
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+
+    def _channel(self, topic: str) -> int:
+        if topic not in self._channels:
+            typename = _TYPE_OF[topic]
+            if typename not in self._schemas:
+                self._schemas[typename] = self._writer.add_schema(
+                    typename, "ros2msg", _msgdef(typename)
+                )
+            self._channels[topic] = self._writer.add_channel(topic, "cdr", self._schemas[typename])
+        return self._channels[topic]
+
+    def _put(self, topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray]) -> None:
+        self._writer.add_encoded(self._channel(topic), t_ns, self._layouts[topic], values)
+
+    def _static(self, t_ns: np.ndarray) -> None:
+        """The mounting as `/tf_static` once, before the first sample (readers meet it first)."""
+        if self.mounted and TF_STATIC not in self._channels and t_ns.size:
+            self._put(TF_STATIC, t_ns[:1], self.static_values())
+
+    def write_raw(self, t_ns, gyr, acc, mag=None, truth_quat=None) -> None:
+        """Raw samples: t_ns (N,) int64, gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT, in the
+        body frame (the sensor's when there is no mounting)."""
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        self._static(t_ns)
+        values, mag_values = self.raw_values(gyr, acc, mag)
+        if mag_values is not None:
+            self._put(MAG, t_ns, mag_values)
+        self._put(RAW, t_ns, values)
+        if truth_quat is not None:
+            self._put(TRUTH, t_ns, {"quat": self._to_world(np.asarray(truth_quat))})
+
+    def write_estimates(
+        self, t_ns, quat, attitude_std, rate=None, acc=None, attitude_cov=None
+    ) -> None:
+        """Estimates: quat (N, 4) [w, x, y, z], attitude_std (N, 3) rad; rate (N, 3) rad/s, the
+        bias-corrected body rate, and acc (N, 3) m/s², the measured specific force, when known;
+        attitude_cov (N, 3, 3) rad², the local error's full covariance, when the filter gives it.
+
+        As `imu_filter_madgwick` and REP 145 have it, /imu/data carries the rate and acceleration
+        beside the orientation; a field not given is marked unknown (covariance[0] = -1) rather
+        than left at zeros that a consumer (robot_localization, say) would take for data. The
+        orientation covariance is given about the world's axes (`world_covariance`)."""
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        self._static(t_ns)
+        values, body_quat = self.estimate_values(quat, attitude_std, rate, acc, attitude_cov)
+        self._put(ESTIMATE, t_ns, values)
+        if self.tf:
+            self._put(TF, t_ns, {"quat": body_quat})
 
     def flush(self) -> None:
         """End the chunk under way and push the file to the disk: all written so far is readable."""
