@@ -332,8 +332,15 @@ class Daemon:
             self.control.start()
             if cfg.publish.foxglove_port:
                 from service.foxglove_view import FoxgloveView
+                from service.record import noise_of
 
-                self.view = FoxgloveView(cfg.publish.foxglove_port)
+                self.view = FoxgloveView(
+                    cfg.publish.foxglove_port,
+                    frame_id=cfg.record.frame_id,
+                    world=cfg.record.world,
+                    mounting=self._mounting_matrix(),
+                    **noise_of(self.filter.params, self.sensor_desc["odr_hz"]),
+                )
                 log.info("foxglove view", extra=kv(url=self.view.url))
             if cfg.record.dir is not None:
                 from service.record import Recorder
@@ -620,7 +627,10 @@ class Daemon:
         self.samples += n
         self.history.append(t_ns, est.quat)
         if self.view is not None:
-            self.view.publish(int(t_ns[-1]), est.quat[-1])
+            self.view.publish(
+                int(t_ns[-1]), est.quat[-1], est.attitude_std[-1], rate[-1], acc[-1],
+                est.gyro_bias[-1],
+            )  # fmt: skip
         if rec is not None:
             rec.submit(t_ns, gyr, acc, mag, est.quat, est.attitude_std, rate)
         self._last_rec = out[-1]  # the status and the display derive their fields from it

@@ -67,18 +67,23 @@ def _imu_covariances(seg: _Segment) -> dict:
     missing from the segment (the Imu messages then say "unknown", all zeros)."""
     from types import SimpleNamespace
 
-    from replay.formats.mcap import noise_covariances
-
     params = (seg.filter_state or {}).get("params") or {}
     rate = ((seg.meta or {}).get("sensor") or {}).get("odr_hz")
     names = ("gyro_noise_rad_s_sqrt_hz", "acc_noise_m_s2_sqrt_hz")
     if rate is None or not all(n in params for n in names):
         return {}
-    gyro_cov, acc_cov = noise_covariances(float(rate), SimpleNamespace(**params))
+    return noise_of(SimpleNamespace(**params), rate)
+
+
+def noise_of(params, rate_hz) -> dict:
+    """`gyro_cov` and `acc_cov` (`mcap.noise_covariances`) of `params` at `rate_hz`."""
+    from replay.formats.mcap import noise_covariances
+
+    gyro_cov, acc_cov = noise_covariances(float(rate_hz), params)
     return {"gyro_cov": gyro_cov, "acc_cov": acc_cov}
 
 
-def _monotonic_to_wall(t_ns: int) -> int:
+def monotonic_to_wall(t_ns: int) -> int:
     """What to add to stamps in the clock of `t_ns` (a sample's) to make them wall-clock time:
     time.time_ns() - time.monotonic_ns() for a host-monotonic stamp; 0 when the stamp is wall
     time already (a CAN interface that stamps frames with the system clock)."""
@@ -250,7 +255,7 @@ class Recorder:
             **seg.meta,
         }
         if self._clock_offset is None:
-            self._clock_offset = _monotonic_to_wall(int(seg.t0_ns))
+            self._clock_offset = monotonic_to_wall(int(seg.t0_ns))
         doc["clock"] = {
             "stamps": "system clock (wall), ns since the Unix epoch: header.stamp and log_time",
             "monotonic_to_wall_ns": self._clock_offset,

@@ -29,6 +29,7 @@ from replay.recording import Recording
 
 RAW, MAG, ESTIMATE, TF, TRUTH = "/imu/data_raw", "/imu/mag", "/imu/data", "/tf", "/imu/truth"
 TF_STATIC = "/tf_static"
+BIAS = "/imu/bias"  # the live view's gyro bias (geometry_msgs/Vector3Stamped, rad/s); not in files
 FRAME, WORLD, BASE = "imu_link", "world", "base_link"
 UT_PER_T = 1e6
 
@@ -38,11 +39,13 @@ _TYPE_OF = {
     ESTIMATE: "sensor_msgs/msg/Imu",
     TF: "tf2_msgs/msg/TFMessage",
     TF_STATIC: "tf2_msgs/msg/TFMessage",
+    BIAS: "geometry_msgs/msg/Vector3Stamped",
     TRUTH: "geometry_msgs/msg/QuaternionStamped",
 }
 
 
-def _msgdef(typename: str) -> bytes:
+def msgdef(typename: str) -> bytes:
+    """The ros2msg text (with its dependencies) of `typename`, as MCAP schemas hold it."""
     from rosbags.typesys import Stores, get_typestore
 
     text, _ = get_typestore(Stores.ROS2_HUMBLE).generate_msgdef(typename, ros_version=2)
@@ -161,6 +164,9 @@ class RosMessages:
                 ros_cdr.TF_MESSAGE, {"frame_id": BASE, "child_frame_id": frame_id}
             ),
             TRUTH: ros_cdr.Layout.build(ros_cdr.QUATERNION_STAMPED, {"frame_id": world_frame}),
+            BIAS: ros_cdr.Layout.build(  # the filter's bias is the body's (after mounting)
+                ros_cdr.VECTOR3_STAMPED, {"frame_id": BASE if self._mount else frame_id}
+            ),
         }
         self._noise: dict[str, np.ndarray] = {}
         self.set_noise_covariances(gyro_cov, acc_cov)
@@ -260,14 +266,9 @@ class McapWriter(RosMessages):
         compression: str = "zstd",
         level: int = 1,
         workers: int = 0,
-        frame_id: str = FRAME,
-        world: str = "enu",
-        gyro_cov=None,
-        acc_cov=None,
-        tf: bool = True,
-        mounting=None,
+        **frames,
     ) -> None:
-        super().__init__(frame_id, world, gyro_cov, acc_cov, tf, mounting)
+        super().__init__(**frames)  # frame_id, world, gyro_cov, acc_cov, tf, mounting
         self.path = os.fspath(path)
         self._writer = mcap_bulk.BulkWriter(
             self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
@@ -281,7 +282,7 @@ class McapWriter(RosMessages):
             typename = _TYPE_OF[topic]
             if typename not in self._schemas:
                 self._schemas[typename] = self._writer.add_schema(
-                    typename, "ros2msg", _msgdef(typename)
+                    typename, "ros2msg", msgdef(typename)
                 )
             self._channels[topic] = self._writer.add_channel(topic, "cdr", self._schemas[typename])
         return self._channels[topic]

@@ -32,6 +32,7 @@ IMU = (
 )
 MAGNETIC_FIELD = (*_HEADER, ("f64", "magnetic_field", 3), ("f64", "magnetic_field_covariance", 9))
 QUATERNION_STAMPED = (*_HEADER, ("f64", "quat", 4))
+VECTOR3_STAMPED = (*_HEADER, ("f64", "vector", 3))
 TF_MESSAGE = (  # a TFMessage holding exactly one TransformStamped
     ("u32", 1),
     *_HEADER,
@@ -44,6 +45,7 @@ TYPES = {
     "sensor_msgs/msg/MagneticField": MAGNETIC_FIELD,
     "geometry_msgs/msg/QuaternionStamped": QUATERNION_STAMPED,
     "tf2_msgs/msg/TFMessage": TF_MESSAGE,
+    "geometry_msgs/msg/Vector3Stamped": VECTOR3_STAMPED,
 }
 
 
