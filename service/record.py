@@ -295,9 +295,10 @@ class Recorder:
             return None if parts[0] is None else np.concatenate(parts)
 
         t_ns = cat("t_ns") + np.int64(self._clock_offset or 0)
-        self._writer.write_raw(t_ns, cat("gyr"), cat("acc"), cat("mag"))
+        gyr, rate, acc = cat("gyr"), cat("rate"), cat("acc")
+        self._writer.write_raw(t_ns, gyr, acc, cat("mag"))
         self._writer.write_estimates(
-            t_ns, cat("quat"), cat("attitude_std"), cat("rate"), cat("acc")
+            t_ns, cat("quat"), cat("attitude_std"), rate, acc, gyro_bias=gyr - rate
         )
         self.samples_written += len(t_ns)
 

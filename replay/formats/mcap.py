@@ -29,7 +29,8 @@ from replay.recording import Recording
 
 RAW, MAG, ESTIMATE, TF, TRUTH = "/imu/data_raw", "/imu/mag", "/imu/data", "/tf", "/imu/truth"
 TF_STATIC = "/tf_static"
-BIAS = "/imu/bias"  # the live view's gyro bias (geometry_msgs/Vector3Stamped, rad/s); not in files
+BIAS = "/imu/bias"  # the gyro bias estimate (geometry_msgs/Vector3Stamped, rad/s), for plots
+BIAS_PERIOD_NS = 100_000_000  # files: /imu/bias at the first sample of every 100 ms of log time
 FRAME, WORLD, BASE = "imu_link", "world", "base_link"
 UT_PER_T = 1e6
 
@@ -276,6 +277,7 @@ class McapWriter(RosMessages):
         )  # fmt: skip
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
+        self._bias_slot = None  # the last 100 ms slot /imu/bias was written in
 
     def _channel(self, topic: str) -> int:
         if topic not in self._channels:
@@ -308,11 +310,13 @@ class McapWriter(RosMessages):
             self._put(TRUTH, t_ns, {"quat": self._to_world(np.asarray(truth_quat))})
 
     def write_estimates(
-        self, t_ns, quat, attitude_std, rate=None, acc=None, attitude_cov=None
+        self, t_ns, quat, attitude_std, rate=None, acc=None, attitude_cov=None, gyro_bias=None
     ) -> None:
         """Estimates: quat (N, 4) [w, x, y, z], attitude_std (N, 3) rad; rate (N, 3) rad/s, the
         bias-corrected body rate, and acc (N, 3) m/s², the measured specific force, when known;
-        attitude_cov (N, 3, 3) rad², the local error's full covariance, when the filter gives it.
+        attitude_cov (N, 3, 3) rad², the local error's full covariance, when the filter gives it;
+        gyro_bias (N, 3) rad/s, body frame: `/imu/bias` at 10 Hz (the first sample of each
+        100 ms of log time; the bias moves slowly and a plot needs no more).
 
         As `imu_filter_madgwick` and REP 145 have it, /imu/data carries the rate and acceleration
         beside the orientation; a field not given is marked unknown (covariance[0] = -1) rather
@@ -324,6 +328,14 @@ class McapWriter(RosMessages):
         self._put(ESTIMATE, t_ns, values)
         if self.tf:
             self._put(TF, t_ns, {"quat": body_quat})
+        if gyro_bias is not None and t_ns.size:
+            slot = t_ns // BIAS_PERIOD_NS
+            keep = np.empty(slot.size, dtype=bool)
+            keep[0] = slot[0] != self._bias_slot
+            keep[1:] = slot[1:] != slot[:-1]
+            self._bias_slot = slot[-1]
+            if keep.any():
+                self._put(BIAS, t_ns[keep], {"vector": np.asarray(gyro_bias)[keep]})
 
     def flush(self) -> None:
         """End the chunk under way and push the file to the disk: all written so far is readable."""
@@ -385,6 +397,7 @@ class EstimatesMcapWriter:
         self._writer.write_estimates(
             t_ns, estimate.quat, estimate.attitude_std, rate, seen.acc,
             getattr(estimate, "attitude_cov", None),  # the full local covariance, if given
+            estimate.gyro_bias,
         )  # fmt: skip
         self._writer.flush()
 
@@ -439,6 +452,7 @@ def write_mcap(
                     estimate.attitude_std[i:j],
                     recording.gyr[i:j] - estimate.gyro_bias[i:j],
                     recording.acc[i:j],
+                    gyro_bias=estimate.gyro_bias[i:j],
                 )
 
 

@@ -376,14 +376,16 @@ def test_a_replayed_mcap_reads_with_mcaps_own_reader_and_decoder(tmp_path):
     out = tmp_path / "out.mcap"
     runner.replay_log(str(log), output=str(out), progress=False)
     est = _sequential_estimate(formats.read(log))
-    quats, counts = [], {}
+    quats, counts, log_ns = [], {}, []
     with open(out, "rb") as f:
         reader = make_reader(f, validate_crcs=True, decoder_factories=[DecoderFactory()])
-        for _, channel, _, msg in reader.iter_decoded_messages():
+        for _, channel, message, msg in reader.iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/imu/data":
+                log_ns.append(message.log_time)
                 q = msg.orientation
                 quats.append([q.w, q.x, q.y, q.z])
+    assert counts.pop("/imu/bias") == len(np.unique(np.array(log_ns) // 100_000_000))  # 10 Hz
     assert counts == {
         t: len(rec) for t in ("/imu/data_raw", "/imu/mag", "/imu/data", "/tf", "/imu/truth")
     }

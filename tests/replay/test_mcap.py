@@ -158,14 +158,17 @@ def test_summary_statistics_and_crcs_pass_the_mcap_reader(written):
         summary = make_reader(f).get_summary()
     topics = {c.id: c.topic for c in summary.channels.values()}
     counts = {topics[k]: v for k, v in summary.statistics.channel_message_counts.items()}
+    # /imu/bias: the first sample of every 100 ms of log time (10 Hz for a plot)
+    slots = len(np.unique(np.round(rec.t * 1e9).astype(np.int64) // 100_000_000))
     assert counts == {
-        t: len(rec) for t in ("/imu/mag", "/imu/data_raw", "/imu/truth", "/imu/data", "/tf")
+        **{t: len(rec) for t in ("/imu/mag", "/imu/data_raw", "/imu/truth", "/imu/data", "/tf")},
+        "/imu/bias": slots,
     }
-    assert summary.statistics.message_count == 5 * len(rec)
+    assert summary.statistics.message_count == 5 * len(rec) + slots
     assert summary.statistics.chunk_count == len(summary.chunk_indexes) >= 1
     with open(path, "rb") as f:
         kinds = [type(r).__name__ for r in StreamReader(f, validate_crcs=True).records]
-    assert kinds.count("Message") == 5 * len(rec) and kinds[-1] == "Footer"
+    assert kinds.count("Message") == 5 * len(rec) + slots and kinds[-1] == "Footer"
     with open(path, "rb") as f:  # time-ordered reading through the chunk indexes
         times = [m.log_time for _, _, m in make_reader(f).iter_messages(topics=["/imu/data_raw"])]
     assert times == sorted(times) and len(times) == len(rec)
@@ -242,7 +245,7 @@ def test_several_imu_topics_need_a_choice(tmp_path):
     from mcap_ros2.writer import Writer
 
     path = tmp_path / "two.mcap"
-    msgdef = mcap._msgdef("sensor_msgs/msg/Imu").decode()
+    msgdef = mcap.msgdef("sensor_msgs/msg/Imu").decode()
     with open(path, "wb") as f:
         w = Writer(f)
         schema = w.register_msgdef("sensor_msgs/msg/Imu", msgdef)

@@ -87,7 +87,7 @@ def test_messages_on_an_undeclared_channel_are_skipped_with_a_note(tmp_path):
         w = Writer(f)  # mcap's own writer, which does not check channel ids
         w.start("ros2", "test")
         schema = w.register_schema(
-            "sensor_msgs/msg/Imu", "ros2msg", mcap._msgdef("sensor_msgs/msg/Imu")
+            "sensor_msgs/msg/Imu", "ros2msg", mcap.msgdef("sensor_msgs/msg/Imu")
         )
         imu = w.register_channel("/imu/data_raw", "cdr", schema)
         for k in range(20):

@@ -123,16 +123,29 @@ def read_foxglove(node_reader: Path, path) -> dict:
     return {t: {**v, "first": int(v["first"]), "last": int(v["last"])} for t, v in topics.items()}
 
 
+SLOTS = object()  # in `expected`: as many as `bias_slots` says
+
+
+def bias_slots(path) -> int:
+    """How many /imu/bias messages a file with estimates holds: one per 100 ms of log time that
+    has an /imu/data message (the first of it), log times as mcap's reader gives them."""
+    with open(path, "rb") as f:
+        times = [m.log_time for _, _, m in make_reader(f).iter_messages(topics=[mcap.ESTIMATE])]
+    return len({t // 100_000_000 for t in times})
+
+
 def check_three_readers(node_reader, path, expected: dict[str, int]) -> dict:
-    """All three readers see `expected` (topic -> message count), the same times and bytes."""
+    """All three readers see `expected` (topic -> message count), the same times and bytes; a
+    count of SLOTS is the 10 Hz /imu/bias's (`bias_slots`)."""
     ours = read_mcap_python(path)
+    expected = {t: bias_slots(path) if n is SLOTS else n for t, n in expected.items()}
     assert {t: v["count"] for t, v in ours.items()} == expected
     assert read_rosbags(path) == ours
     assert read_foxglove(node_reader, path) == ours
     return ours
 
 
-def _expected(n, mag=True, truth=False, estimates=True):
+def _expected(n, mag=True, truth=False, estimates=True, bias=True):
     out = {mcap.RAW: n}
     if mag:
         out[mcap.MAG] = n
@@ -141,6 +154,8 @@ def _expected(n, mag=True, truth=False, estimates=True):
     if estimates:
         out[mcap.ESTIMATE] = n
         out[mcap.TF] = n
+        if bias:  # the writers given the filter's bias (all but a bare McapWriter here)
+            out[mcap.BIAS] = SLOTS
     return out
 
 
@@ -184,7 +199,7 @@ def test_many_chunks_each_with_its_message_indexes(node_reader, tmp_path):
         assert ci.message_index_offsets and ci.message_index_length > 0
         end = ci.chunk_start_offset + ci.chunk_length
         assert min(ci.message_index_offsets.values()) == end
-    check_three_readers(node_reader, path, _expected(len(rec)))
+    check_three_readers(node_reader, path, _expected(len(rec), bias=False))
 
 
 def _write_input(kind: str, rec, root: Path) -> Path:

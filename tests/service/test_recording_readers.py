@@ -10,7 +10,7 @@ from mcap.stream_reader import StreamReader
 
 from replay.formats import mcap, mcap_bulk
 from service.cli import main
-from tests.replay.test_mcap_readers import check_three_readers, node_reader  # noqa: F401
+from tests.replay.test_mcap_readers import SLOTS, check_three_readers, node_reader  # noqa: F401
 
 from .daemon_helpers import DaemonProcess
 
@@ -49,7 +49,9 @@ def test_rotated_segments_read_in_every_reader(node_reader, tmp_path):  # noqa: 
         assert mcap_bulk.complete(p)
         n = readable_before_the_cut(p)[mcap.RAW]  # the whole file: it is complete
         # the mounting once a file, on /tf_static (base_link -> imu_link)
-        seen = check_three_readers(node_reader, p, {**dict.fromkeys(TOPICS, n), mcap.TF_STATIC: 1})
+        seen = check_three_readers(
+            node_reader, p, {**dict.fromkeys(TOPICS, n), mcap.TF_STATIC: 1, mcap.BIAS: SLOTS}
+        )
         total += seen[mcap.RAW]["count"]
     assert total > 1000
 
@@ -64,7 +66,7 @@ def test_a_recording_cut_by_sigkill_is_recovered_for_every_reader(node_reader, t
     (path,) = sorted(rec_dir.glob("*.mcap"))
     assert not mcap_bulk.complete(path)
     before = readable_before_the_cut(path)
-    assert set(before) == TOPICS | {mcap.TF_STATIC} and before[mcap.RAW] > 300
+    assert set(before) == TOPICS | {mcap.TF_STATIC, mcap.BIAS} and before[mcap.RAW] > 300
     assert main(["recover", str(path)]) == 0
     said = capsys.readouterr().out
     assert f"{sum(before.values())} messages" in said and "cut off" in said
