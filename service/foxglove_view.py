@@ -96,7 +96,8 @@ class FoxgloveView:
     ) -> None:
         """The latest estimate, at most `rate_hz` times a second: t_ns (monotonic), quat (4,)
         [w, x, y, z] body to ENU, attitude_std (3,) rad, rate (3,) rad/s bias-corrected, acc (3,)
-        m/s², gyro_bias (3,) rad/s, all in the body frame (~50 µs a call when it sends)."""
+        m/s², gyro_bias (3,) rad/s, all in the body frame. A call that sends costs ~0.35-0.45 ms
+        (NumPy on one-row arrays; measured at load 4 on 2 cores): ~2-3% of a core at 60 Hz."""
         now = time.monotonic()
         if now < self._next:
             return
