@@ -699,28 +699,42 @@ _NEEDED = {
 }
 
 
-def _mounting_of(payloads) -> np.ndarray | None:
-    """The rotation of a `base_link -> sensor` transform on /tf_static (sensor-to-body, (3, 3)),
-    None when the messages hold none."""
+def _static_mountings(payloads) -> dict[str, np.ndarray]:
+    """The rotations (sensor-to-body, (3, 3)) of the `base_link -> FRAME` transforms on
+    /tf_static, by FRAME."""
     from rosbags.typesys import Stores, get_typestore
 
     from estimator import rotation
 
     store = get_typestore(Stores.ROS2_HUMBLE)
-    rows = payloads if isinstance(payloads, list) else [r.tobytes() for r in payloads]
-    for p in rows:
+    out = {}
+    for p in _rows(payloads):
         try:
-            msg = store.deserialize_cdr(bytes(p), "tf2_msgs/msg/TFMessage")
+            msg = store.deserialize_cdr(p, "tf2_msgs/msg/TFMessage")
         except Exception:  # damaged: the samples are read as they are, with a note
             warnings.warn("a /tf_static message does not decode; no mounting applied", stacklevel=3)
             continue
         for tr in msg.transforms:
-            if tr.header.frame_id == BASE:
-                r = tr.transform.rotation
-                q = np.array([r.w, r.x, r.y, r.z])
-                if np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1.0) < 1e-3:
-                    return rotation.to_matrix(q / np.linalg.norm(q))
-    return None
+            r = tr.transform.rotation
+            q = np.array([r.w, r.x, r.y, r.z])
+            if tr.header.frame_id == BASE and abs(np.linalg.norm(q) - 1.0) < 1e-3:
+                out[tr.child_frame_id] = rotation.to_matrix(q / np.linalg.norm(q))
+    return out
+
+
+def _rows(payloads) -> list[bytes]:
+    return payloads if isinstance(payloads, list) else [r.tobytes() for r in payloads]
+
+
+def _frame_of(payloads, typename: str) -> str | None:
+    """header.frame_id of the first message of a batch (None if it does not decode)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    try:
+        first = _rows(payloads[:1])[0]
+        return get_typestore(Stores.ROS2_HUMBLE).deserialize_cdr(first, typename).header.frame_id
+    except Exception:  # the batch's own decoding below says what is wrong with it
+        return None
 
 
 def read_mcap(
@@ -772,15 +786,20 @@ def iter_mcap(
     meta = {"source": path, "format": "mcap", "topic": imu_topic}
     aligner = align.Aligner((k for k, _ in kinds.values() if k != "static"), samples, meta)
     count = 0
-    mount = None  # sensor-to-body (3, 3), from /tf_static: the samples are then the sensor's
+    # A static transform base_link -> the samples' frame, met before their first message (our
+    # recordings write it first): the samples are the sensor's, turned into the body frame here.
+    statics: dict[str, np.ndarray] = {}
+    mounts: dict[str, np.ndarray | None] = {}  # per stream, fixed at its first batch
     for tp, _, _, payloads in _messages(path, wanted=kinds.__contains__):
         stream, typename = kinds[tp]
         if stream == "static":
-            if mount is None:
-                mount = _mounting_of(payloads)
-                if mount is not None:
-                    meta["mounting"] = mount.tolist()
+            statics.update(_static_mountings(payloads))
             continue
+        if stream in ("imu", "mag") and stream not in mounts:
+            mounts[stream] = statics.get(_frame_of(payloads, typename)) if statics else None
+            if stream == "imu" and mounts[stream] is not None:
+                meta["mounting"] = mounts[stream].tolist()
+        mount = mounts.get(stream)
         try:
             t_ns, v = decode_batch(typename, payloads, _NEEDED[stream])
         except Exception as exc:  # rosbags' deserialiser on bytes that are not its type

@@ -189,3 +189,52 @@ def test_record_frame_keys_in_check(tmp_path, capsys):
     p.write_text('[sensor]\ntype = "simulated"\n[record]\nworld = "down"\n')
     assert main(["daemon", "--config", str(p), "--check"]) == 2
     assert "[record] world" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("child", ["imu_link", "laser"])
+def test_a_foreign_bags_static_transform_applies_only_to_the_imus_frame(tmp_path, child):
+    """A file written by mcap-ros2-support: /tf_static base_link -> `child` before the samples.
+    Only a transform to the Imu's own frame turns its samples into the body frame."""
+    from mcap_ros2.writer import Writer
+
+    rot = Rotation.from_euler("xyz", [10.0, 80.0, -30.0], degrees=True)
+    x, y, z, w = rot.as_quat()
+    path = tmp_path / f"{child}.mcap"
+    rng = np.random.default_rng(3)
+    gyr, acc = rng.normal(size=(20, 3)), rng.normal(size=(20, 3)) + np.array([0, 0, 9.81])
+    with open(path, "wb") as f:
+        out = Writer(f)
+        imu = out.register_msgdef(
+            "sensor_msgs/msg/Imu", mcap.msgdef("sensor_msgs/msg/Imu").decode()
+        )
+        tf = out.register_msgdef(
+            "tf2_msgs/msg/TFMessage", mcap.msgdef("tf2_msgs/msg/TFMessage").decode()
+        )
+        header = {"stamp": {"sec": 1, "nanosec": 0}, "frame_id": "base_link"}
+        transform = {
+            "translation": {"x": 0.1, "y": 0.0, "z": 0.2},
+            "rotation": {"x": x, "y": y, "z": z, "w": w},
+        }
+        msg = {"transforms": [{"header": header, "child_frame_id": child, "transform": transform}]}
+        out.write_message("/tf_static", tf, msg, log_time=1_000_000_000)
+        for k in range(20):
+            t = 1_000_000_000 + (k + 1) * 10_000_000
+            stamp = {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000}
+            body = {
+                "header": {"stamp": stamp, "frame_id": "imu_link"},
+                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                "orientation_covariance": [-1.0] + [0.0] * 8,
+                "angular_velocity": dict(zip("xyz", gyr[k], strict=True)),
+                "angular_velocity_covariance": [0.0] * 9,
+                "linear_acceleration": dict(zip("xyz", acc[k], strict=True)),
+                "linear_acceleration_covariance": [0.0] * 9,
+            }
+            out.write_message("/imu/data_raw", imu, body, log_time=t)
+        out.finish()
+    back = mcap.read_mcap(path)
+    if child == "imu_link":
+        np.testing.assert_allclose(back.gyr, rot.apply(gyr), atol=1e-12)
+        np.testing.assert_allclose(back.acc, rot.apply(acc), atol=1e-12)
+    else:  # the laser's mounting is not the IMU's
+        np.testing.assert_array_equal(back.gyr, gyr)
+        assert "mounting" not in back.meta
