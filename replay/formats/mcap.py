@@ -140,11 +140,19 @@ class RosMessages:
             raise ValueError(f"world frame must be one of {', '.join(WORLDS)}, got {world!r}")
         if not isinstance(frame_id, str) or not frame_id or "\x00" in frame_id:
             raise ValueError(f"frame_id must be a non-empty frame name, got {frame_id!r}")
-        if mounting is not None and frame_id == BASE:
-            raise ValueError(f"frame_id {BASE!r} is the body's frame; name the sensor's frame")
         self.frame_id = frame_id
         self.world = world
         self.tf = bool(tf)
+        self.set_mounting(mounting)
+        self._noise: dict[str, np.ndarray] = {}
+        self.set_noise_covariances(gyro_cov, acc_cov)
+
+    def set_mounting(self, mounting) -> None:
+        """The mounting (None: none) and the layouts that name frames after it; before the first
+        message only (a writer that learns it from its first chunk)."""
+        frame_id, world_frame = self.frame_id, WORLDS[self.world]
+        if mounting is not None and frame_id == BASE:
+            raise ValueError(f"frame_id {BASE!r} is the body's frame; name the sensor's frame")
         self._mount = None  # (R sensor-to-body (3, 3), q_mount [w, x, y, z]) with a mounting
         if mounting is not None:
             from drivers.mounting import parse_mounting
@@ -152,25 +160,21 @@ class RosMessages:
 
             r = parse_mounting(mounting)
             self._mount = (r, rotation.from_matrix(r))
-        world_frame = WORLDS[world]
+        body = BASE if self._mount else frame_id
         self._layouts = {
             RAW: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": frame_id}),
             ESTIMATE: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": frame_id}),
             MAG: ros_cdr.Layout.build(ros_cdr.MAGNETIC_FIELD, {"frame_id": frame_id}),
             TF: ros_cdr.Layout.build(
-                ros_cdr.TF_MESSAGE,
-                {"frame_id": world_frame, "child_frame_id": BASE if self._mount else frame_id},
+                ros_cdr.TF_MESSAGE, {"frame_id": world_frame, "child_frame_id": body}
             ),
             TF_STATIC: ros_cdr.Layout.build(
                 ros_cdr.TF_MESSAGE, {"frame_id": BASE, "child_frame_id": frame_id}
             ),
             TRUTH: ros_cdr.Layout.build(ros_cdr.QUATERNION_STAMPED, {"frame_id": world_frame}),
-            BIAS: ros_cdr.Layout.build(  # the filter's bias is the body's (after mounting)
-                ros_cdr.VECTOR3_STAMPED, {"frame_id": BASE if self._mount else frame_id}
-            ),
+            # the filter's bias is the body's (after mounting)
+            BIAS: ros_cdr.Layout.build(ros_cdr.VECTOR3_STAMPED, {"frame_id": body}),
         }
-        self._noise: dict[str, np.ndarray] = {}
-        self.set_noise_covariances(gyro_cov, acc_cov)
 
     @property
     def mounted(self) -> bool:
@@ -390,6 +394,8 @@ class EstimatesMcapWriter:
         if not self._noise_set:  # the rate is known with the first chunk
             self._writer.set_noise_covariances(*noise_covariances(_rate_hz(recording), self._noise))
             self._noise_set = True
+            if recording.meta.get("mounting") is not None:  # a recording with its /tf_static
+                self._writer.set_mounting(recording.meta["mounting"])  # keeps it so
         t_ns = _t_ns(recording)
         self._writer.write_raw(t_ns, recording.gyr, recording.acc, recording.mag, recording.quat)
         seen = recording if filtered is None else filtered

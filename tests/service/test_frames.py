@@ -238,3 +238,16 @@ def test_a_foreign_bags_static_transform_applies_only_to_the_imus_frame(tmp_path
     else:  # the laser's mounting is not the IMU's
         np.testing.assert_array_equal(back.gyr, gyr)
         assert "mounting" not in back.meta
+
+
+def test_a_replay_of_a_mounted_recording_keeps_the_sensors_axes(mounted_recording, tmp_path):
+    out = tmp_path / "again.mcap"
+    assert main(["replay", str(mounted_recording), "-o", str(out)]) == 0
+    a, b = by_topic(mounted_recording), by_topic(out)
+    (tr,) = b["/tf_static"][0].transforms
+    assert (tr.header.frame_id, tr.child_frame_id) == ("base_link", "imu_link")
+    got = Rotation.from_quat(xyzw(tr.transform.rotation))
+    assert (got * MOUNT.inv()).magnitude() < 1e-12
+    raw_a = np.array([vec(m.linear_acceleration) for m in a["/imu/data_raw"]])
+    raw_b = np.array([vec(m.linear_acceleration) for m in b["/imu/data_raw"]])
+    np.testing.assert_allclose(raw_b, raw_a, atol=1e-12)
