@@ -332,8 +332,15 @@ class Daemon:
             self.control.start()
             if cfg.publish.foxglove_port:
                 from service.foxglove_view import FoxgloveView
+                from service.record import noise_of
 
-                self.view = FoxgloveView(cfg.publish.foxglove_port)
+                self.view = FoxgloveView(
+                    cfg.publish.foxglove_port,
+                    frame_id=cfg.record.frame_id,
+                    world=cfg.record.world,
+                    mounting=self._mounting_matrix(),
+                    **noise_of(self.filter.params, self.sensor_desc["odr_hz"]),
+                )
                 log.info("foxglove view", extra=kv(url=self.view.url))
             if cfg.record.dir is not None:
                 from service.record import Recorder
@@ -620,7 +627,10 @@ class Daemon:
         self.samples += n
         self.history.append(t_ns, est.quat)
         if self.view is not None:
-            self.view.publish(int(t_ns[-1]), est.quat[-1])
+            self.view.publish(
+                int(t_ns[-1]), est.quat[-1], est.attitude_std[-1], rate[-1], acc[-1],
+                est.gyro_bias[-1],
+            )  # fmt: skip
         if rec is not None:
             rec.submit(t_ns, gyr, acc, mag, est.quat, est.attitude_std, rate)
         self._last_rec = out[-1]  # the status and the display derive their fields from it
@@ -663,13 +673,20 @@ class Daemon:
         self._sat_unlogged, self._sat_peak = 0, [0.0, 0.0]
         self._next_sat_log = now + SATURATION_LOG_S
 
+    def _mounting_matrix(self) -> list:
+        from drivers.mounting import parse_mounting
+
+        return parse_mounting(self.cfg.mounting).tolist()
+
     def _segment_meta(self) -> dict:
         cal = self.cfg.calibration.file
         return {
             "sensor": self.sensor_desc,
             "calibration": None if cal is None else str(cal),
             "mounting": _plain(self.cfg.mounting) if self.cfg.mounting is not None else None,
-            "note": "samples are after mounting and calibration: what the filter consumed",
+            "mounting_matrix": self._mounting_matrix(),  # v_body = R v_sensor; /tf_static too
+            "note": "/imu/data_raw: calibrated samples in the sensor's axes (before mounting); "
+            "the mounting is /tf_static base_link -> frame_id",
         }
 
     def _publish_status(self) -> None:

@@ -5,8 +5,10 @@ recorder thread writes it with `replay.formats.mcap.McapWriter`, finishes the op
 fsyncs every `flush_s` (<= 1 s), so after SIGKILL or a power cut the file reads back up to its last
 flush. Files rotate by size or age into `orient-YYYYmmddTHHMMSS-NNNN.mcap`.
 
-What is recorded is what the filter consumed: `/imu/data_raw` (and `/imu/mag`) hold the samples
-after mounting and calibration, `/imu/data` and `/tf` the estimates. Beside each file, a
+What is recorded is what the filter consumed, in REP-145's frames: `/imu/data_raw` (and
+`/imu/mag`) hold the calibrated samples in the sensor's axes (before mounting), the mounting is
+`/tf_static` `base_link -> frame_id`, `/imu/data` the estimate (the sensor frame's orientation)
+and `/tf` (`world -> base_link`, optional) the body's. Beside each file, a
 `.segment.json` sidecar holds the filter's state just before the file's first sample and the time
 origin the daemon fed the filter (`t0_ns`), so any segment replays to the live estimates exactly
 (`replay_segment`); the first segment of a run also replays exactly with plain `orient replay`.
@@ -65,18 +67,23 @@ def _imu_covariances(seg: _Segment) -> dict:
     missing from the segment (the Imu messages then say "unknown", all zeros)."""
     from types import SimpleNamespace
 
-    from replay.formats.mcap import noise_covariances
-
     params = (seg.filter_state or {}).get("params") or {}
     rate = ((seg.meta or {}).get("sensor") or {}).get("odr_hz")
     names = ("gyro_noise_rad_s_sqrt_hz", "acc_noise_m_s2_sqrt_hz")
     if rate is None or not all(n in params for n in names):
         return {}
-    gyro_cov, acc_cov = noise_covariances(float(rate), SimpleNamespace(**params))
+    return noise_of(SimpleNamespace(**params), rate)
+
+
+def noise_of(params, rate_hz) -> dict:
+    """`gyro_cov` and `acc_cov` (`mcap.noise_covariances`) of `params` at `rate_hz`."""
+    from replay.formats.mcap import noise_covariances
+
+    gyro_cov, acc_cov = noise_covariances(float(rate_hz), params)
     return {"gyro_cov": gyro_cov, "acc_cov": acc_cov}
 
 
-def _monotonic_to_wall(t_ns: int) -> int:
+def monotonic_to_wall(t_ns: int) -> int:
     """What to add to stamps in the clock of `t_ns` (a sample's) to make them wall-clock time:
     time.time_ns() - time.monotonic_ns() for a host-monotonic stamp; 0 when the stamp is wall
     time already (a CAN interface that stamps frames with the system clock)."""
@@ -248,7 +255,7 @@ class Recorder:
             **seg.meta,
         }
         if self._clock_offset is None:
-            self._clock_offset = _monotonic_to_wall(int(seg.t0_ns))
+            self._clock_offset = monotonic_to_wall(int(seg.t0_ns))
         doc["clock"] = {
             "stamps": "system clock (wall), ns since the Unix epoch: header.stamp and log_time",
             "monotonic_to_wall_ns": self._clock_offset,
@@ -260,7 +267,15 @@ class Recorder:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, sidecar)
-        self._writer = McapWriter(path, **_imu_covariances(seg))
+        self._writer = McapWriter(
+            path,
+            frame_id=self.cfg.frame_id,
+            world=self.cfg.world,
+            tf=self.cfg.tf,
+            # the samples are the body's: the file keeps the sensor's, and the mounting on /tf_static
+            mounting=(seg.meta or {}).get("mounting_matrix") or np.eye(3),
+            **_imu_covariances(seg),
+        )
         self._opened_at = time.monotonic()
         self.files.append(str(path))
         log.info("recording", extra=kv(file=str(path), segment=self._seq))
@@ -280,9 +295,10 @@ class Recorder:
             return None if parts[0] is None else np.concatenate(parts)
 
         t_ns = cat("t_ns") + np.int64(self._clock_offset or 0)
-        self._writer.write_raw(t_ns, cat("gyr"), cat("acc"), cat("mag"))
+        gyr, rate, acc = cat("gyr"), cat("rate"), cat("acc")
+        self._writer.write_raw(t_ns, gyr, acc, cat("mag"))
         self._writer.write_estimates(
-            t_ns, cat("quat"), cat("attitude_std"), cat("rate"), cat("acc")
+            t_ns, cat("quat"), cat("attitude_std"), rate, acc, gyro_bias=gyr - rate
         )
         self.samples_written += len(t_ns)
 
@@ -364,6 +380,14 @@ def read_estimates(path) -> dict[str, np.ndarray]:
     # The covariance is about the world's axes (R Σ Rᵀ); the filter's 1σ is about the body's.
     from estimator import rotation
 
+    side = Path(path).with_suffix(".segment.json")
+    mount = None
+    if side.is_file():
+        mount = json.loads(side.read_text()).get("mounting_matrix")
+    if mount is not None:  # /imu/data is the sensor frame's: back to the body's (q_s ⊗ q̄_mount)
+        m = np.asarray(mount, dtype=np.float64)
+        v["quat"] = rotation.multiply(v["quat"], rotation.conjugate(rotation.from_matrix(m)))
+        v["angular_velocity"] = v["angular_velocity"] @ m.T
     cov = v["orientation_covariance"].reshape(-1, 3, 3)
     r = rotation.to_matrix(v["quat"])
     std = np.sqrt(np.einsum("nji,njk,nki->ni", r, cov, r))

@@ -28,7 +28,10 @@ from replay.formats import align, mcap_bulk, ros_cdr
 from replay.recording import Recording
 
 RAW, MAG, ESTIMATE, TF, TRUTH = "/imu/data_raw", "/imu/mag", "/imu/data", "/tf", "/imu/truth"
-FRAME, WORLD = "imu_link", "world"
+TF_STATIC = "/tf_static"
+BIAS = "/imu/bias"  # the gyro bias estimate (geometry_msgs/Vector3Stamped, rad/s), for plots
+BIAS_PERIOD_NS = 100_000_000  # files: /imu/bias at the first sample of every 100 ms of log time
+FRAME, WORLD, BASE = "imu_link", "world", "base_link"
 UT_PER_T = 1e6
 
 _TYPE_OF = {
@@ -36,11 +39,14 @@ _TYPE_OF = {
     MAG: "sensor_msgs/msg/MagneticField",
     ESTIMATE: "sensor_msgs/msg/Imu",
     TF: "tf2_msgs/msg/TFMessage",
+    TF_STATIC: "tf2_msgs/msg/TFMessage",
+    BIAS: "geometry_msgs/msg/Vector3Stamped",
     TRUTH: "geometry_msgs/msg/QuaternionStamped",
 }
 
 
-def _msgdef(typename: str) -> bytes:
+def msgdef(typename: str) -> bytes:
+    """The ros2msg text (with its dependencies) of `typename`, as MCAP schemas hold it."""
     from rosbags.typesys import Stores, get_typestore
 
     text, _ = get_typestore(Stores.ROS2_HUMBLE).generate_msgdef(typename, ros_version=2)
@@ -101,54 +107,79 @@ def noise_covariances(rate_hz: float, params=None) -> tuple[np.ndarray, np.ndarr
     return np.eye(3) * gyro, np.eye(3) * acc
 
 
-class McapWriter:
-    """Streaming writer: call `write_raw` / `write_estimates` per batch, then `close` (or use it as
-    a context manager). Messages are packed a batch at a time (`mcap_bulk`); chunks are about
-    `chunk_bytes`, and `flush` ends the chunk under way, so a file cut short loses only what came
-    after the last flush.
+class RosMessages:
+    """The frames, layouts and conversions of our ROS 2 messages, without a file: what
+    `McapWriter` writes and the live Foxglove view sends (`encode` gives the CDR bytes).
+
+    `frame_id`: the sensor's frame in every header (REP-145's `imu_link`); `world`: the frame
+    orientations are given in, "enu" (REP-103) or "ned" (its `world_ned` frame, the orientation
+    and its covariance turned into NED); `gyro_cov`, `acc_cov`: (3, 3) covariance of one gyro
+    (rad²/s²) and accelerometer (m²/s⁴) sample (`noise_covariances`), written in both Imu topics;
+    without them they are all zeros, "unknown" in sensor_msgs/Imu. `tf`: write `/tf` (the
+    estimate as a transform) or not.
+
+    `mounting` (anything `drivers.mounting.parse_mounting` takes, v_body = R v_sensor): the
+    samples given are in the body frame; the messages then hold them as the sensor reported them
+    (REP-145: `/imu/data_raw` and `/imu/mag` in `frame_id`'s axes, R^T v), the mounting as a
+    static transform `base_link -> frame_id` on `/tf_static`, `/tf` as `world -> base_link`,
+    and `/imu/data` as REP-145 has it, the orientation of `frame_id` (q_body ⊗ q_mount) with its
+    rate and acceleration in `frame_id`'s axes. Readers of a file (`read_mcap`) turn the samples
+    back into the body frame with that transform.
     """
 
     def __init__(
         self,
-        path: str | os.PathLike[str],
-        chunk_bytes: int = 1 << 20,
-        compression: str = "zstd",
-        level: int = 1,
-        workers: int = 0,
         frame_id: str = FRAME,
         world: str = "enu",
         gyro_cov=None,
         acc_cov=None,
+        tf: bool = True,
+        mounting=None,
     ) -> None:
-        """`frame_id`: the sensor's frame in every header (REP-145's `imu_link`); `world`: the
-        frame orientations are given in, "enu" (REP-103) or "ned" (its `world_ned` frame, the
-        orientation and its covariance turned into NED); `gyro_cov`, `acc_cov`: (3, 3) covariance
-        of one gyro (rad²/s²) and accelerometer (m²/s⁴) sample (`noise_covariances`), written in
-        both Imu topics; without them they are all zeros, "unknown" in sensor_msgs/Imu."""
         if world not in WORLDS:
             raise ValueError(f"world frame must be one of {', '.join(WORLDS)}, got {world!r}")
         if not isinstance(frame_id, str) or not frame_id or "\x00" in frame_id:
             raise ValueError(f"frame_id must be a non-empty frame name, got {frame_id!r}")
-        self.path = os.fspath(path)
+        self.frame_id = frame_id
         self.world = world
-        self._writer = mcap_bulk.BulkWriter(
-            self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
-            workers=workers,
-        )  # fmt: skip
-        self._channels: dict[str, int] = {}
-        self._schemas: dict[str, int] = {}
-        world_frame = WORLDS[world]
+        self.tf = bool(tf)
+        self.set_mounting(mounting)
+        self._noise: dict[str, np.ndarray] = {}
+        self.set_noise_covariances(gyro_cov, acc_cov)
+
+    def set_mounting(self, mounting) -> None:
+        """The mounting (None: none) and the layouts that name frames after it; before the first
+        message only (a writer that learns it from its first chunk)."""
+        frame_id, world_frame = self.frame_id, WORLDS[self.world]
+        if mounting is not None and frame_id == BASE:
+            raise ValueError(f"frame_id {BASE!r} is the body's frame; name the sensor's frame")
+        self._mount = None  # (R sensor-to-body (3, 3), q_mount [w, x, y, z]) with a mounting
+        if mounting is not None:
+            from drivers.mounting import parse_mounting
+            from estimator import rotation
+
+            r = parse_mounting(mounting)
+            self._mount = (r, rotation.from_matrix(r))
+        body = BASE if self._mount else frame_id
         self._layouts = {
             RAW: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": frame_id}),
             ESTIMATE: ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": frame_id}),
             MAG: ros_cdr.Layout.build(ros_cdr.MAGNETIC_FIELD, {"frame_id": frame_id}),
             TF: ros_cdr.Layout.build(
-                ros_cdr.TF_MESSAGE, {"frame_id": world_frame, "child_frame_id": frame_id}
+                ros_cdr.TF_MESSAGE, {"frame_id": world_frame, "child_frame_id": body}
+            ),
+            TF_STATIC: ros_cdr.Layout.build(
+                ros_cdr.TF_MESSAGE, {"frame_id": BASE, "child_frame_id": frame_id}
             ),
             TRUTH: ros_cdr.Layout.build(ros_cdr.QUATERNION_STAMPED, {"frame_id": world_frame}),
+            # the filter's bias is the body's (after mounting)
+            BIAS: ros_cdr.Layout.build(ros_cdr.VECTOR3_STAMPED, {"frame_id": body}),
         }
-        self._noise: dict[str, np.ndarray] = {}
-        self.set_noise_covariances(gyro_cov, acc_cov)
+
+    @property
+    def mounted(self) -> bool:
+        """True when there is a mounting: `/tf_static` then holds it."""
+        return self._mount is not None
 
     def set_noise_covariances(self, gyro_cov, acc_cov) -> None:
         """The (3, 3) covariances written with the samples from now on (None: all zeros)."""
@@ -161,24 +192,25 @@ class McapWriter:
                 noise[f"{name}_covariance"] = cov.reshape(9)
         self._noise = noise
 
-    def _channel(self, topic: str) -> int:
-        if topic not in self._channels:
-            typename = _TYPE_OF[topic]
-            if typename not in self._schemas:
-                self._schemas[typename] = self._writer.add_schema(
-                    typename, "ros2msg", _msgdef(typename)
-                )
-            self._channels[topic] = self._writer.add_channel(topic, "cdr", self._schemas[typename])
-        return self._channels[topic]
+    def encode(self, topic: str, t_ns, values: dict) -> list[bytes]:
+        """One CDR payload per stamp of `t_ns` (N,) for `topic`, from `values` (as `_put`'s)."""
+        rows = self._layouts[topic].encode(np.atleast_1d(np.asarray(t_ns, np.int64)), values)
+        return [row.tobytes() for row in rows]
 
-    def _put(self, topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray]) -> None:
-        self._writer.add_encoded(self._channel(topic), t_ns, self._layouts[topic], values)
+    def static_values(self) -> dict:
+        """`/tf_static`'s fields: the mounting, base_link -> frame_id (needs a mounting)."""
+        return {"quat": self._mount[1][None], "translation": np.zeros(3)}
 
-    def write_raw(self, t_ns, gyr, acc, mag=None, truth_quat=None) -> None:
-        """Raw samples: t_ns (N,) int64, gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT."""
-        t_ns = np.asarray(t_ns, dtype=np.int64)
-        if mag is not None:
-            self._put(MAG, t_ns, {"magnetic_field": np.asarray(mag) / UT_PER_T})
+    def _to_sensor(self, v):
+        """(N, 3) body-frame vectors in the sensor's axes: R^T v (row-wise v @ R)."""
+        if v is None or self._mount is None:
+            return v
+        return np.asarray(v, dtype=np.float64) @ self._mount[0]
+
+    def raw_values(self, gyr, acc, mag=None) -> tuple[dict, dict | None]:
+        """`/imu/data_raw`'s and `/imu/mag`'s fields (None without mag) from body-frame samples:
+        gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT."""
+        gyr, acc, mag = self._to_sensor(gyr), self._to_sensor(acc), self._to_sensor(mag)
         cov = np.zeros(9)
         cov[0] = -1.0  # REP 145: orientation not provided
         values = {
@@ -186,24 +218,22 @@ class McapWriter:
             "angular_velocity": gyr,
             "linear_acceleration": acc,
         }
-        self._put(RAW, t_ns, {**values, **self._noise})
-        if truth_quat is not None:
-            self._put(TRUTH, t_ns, {"quat": self._to_world(np.asarray(truth_quat))})
+        mag_values = None if mag is None else {"magnetic_field": np.asarray(mag) / UT_PER_T}
+        return {**values, **self._noise}, mag_values
 
-    def write_estimates(
-        self, t_ns, quat, attitude_std, rate=None, acc=None, attitude_cov=None
-    ) -> None:
-        """Estimates: quat (N, 4) [w, x, y, z], attitude_std (N, 3) rad; rate (N, 3) rad/s, the
-        bias-corrected body rate, and acc (N, 3) m/s², the measured specific force, when known;
-        attitude_cov (N, 3, 3) rad², the local error's full covariance, when the filter gives it.
-
-        As `imu_filter_madgwick` and REP 145 have it, /imu/data carries the rate and acceleration
-        beside the orientation; a field not given is marked unknown (covariance[0] = -1) rather
-        than left at zeros that a consumer (robot_localization, say) would take for data. The
-        orientation covariance is given about the world's axes (`world_covariance`)."""
-        t_ns = np.asarray(t_ns, dtype=np.int64)
+    def estimate_values(
+        self, quat, attitude_std, rate=None, acc=None, attitude_cov=None
+    ) -> tuple[dict, np.ndarray]:
+        """`/imu/data`'s fields and `/tf`'s quaternion (the body's, in `world`): see
+        `McapWriter.write_estimates` for the arguments."""
         quat = self._to_world(np.asarray(quat, dtype=np.float64))
-        cov = world_covariance(quat, attitude_std, attitude_cov)
+        cov = world_covariance(quat, attitude_std, attitude_cov)  # world axes: any frame's
+        body_quat = quat
+        if self._mount is not None:  # REP-145: the orientation of the sensor's frame
+            from estimator import rotation
+
+            quat = rotation.multiply(quat, self._mount[1])
+            rate, acc = self._to_sensor(rate), self._to_sensor(acc)
         values = {"quat": quat, "orientation_covariance": cov}
         unknown = np.zeros(9)
         unknown[0] = -1.0
@@ -214,8 +244,7 @@ class McapWriter:
                 values[name] = value
                 if f"{name}_covariance" in self._noise:
                     values[f"{name}_covariance"] = self._noise[f"{name}_covariance"]
-        self._put(ESTIMATE, t_ns, values)
-        self._put(TF, t_ns, {"quat": quat})
+        return values, body_quat
 
     def _to_world(self, quat: np.ndarray) -> np.ndarray:
         """Body-to-ENU orientations as body-to-`self.world`."""
@@ -224,6 +253,93 @@ class McapWriter:
         from estimator import rotation
 
         return rotation.multiply(ENU_TO_NED, quat)
+
+
+class McapWriter(RosMessages):
+    """Streaming writer: call `write_raw` / `write_estimates` per batch, then `close` (or use it as
+    a context manager). Messages are packed a batch at a time (`mcap_bulk`); chunks are about
+    `chunk_bytes`, and `flush` ends the chunk under way, so a file cut short loses only what came
+    after the last flush. `frame_id`, `world`, `gyro_cov`, `acc_cov`, `tf`, `mounting`: as
+    `RosMessages`'s (with a mounting, the mounting is `/tf_static`'s one message, before the
+    first sample).
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        chunk_bytes: int = 1 << 20,
+        compression: str = "zstd",
+        level: int = 1,
+        workers: int = 0,
+        **frames,
+    ) -> None:
+        super().__init__(**frames)  # frame_id, world, gyro_cov, acc_cov, tf, mounting
+        self.path = os.fspath(path)
+        self._writer = mcap_bulk.BulkWriter(
+            self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
+            workers=workers,
+        )  # fmt: skip
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._bias_slot = None  # the last 100 ms slot /imu/bias was written in
+
+    def _channel(self, topic: str) -> int:
+        if topic not in self._channels:
+            typename = _TYPE_OF[topic]
+            if typename not in self._schemas:
+                self._schemas[typename] = self._writer.add_schema(
+                    typename, "ros2msg", msgdef(typename)
+                )
+            self._channels[topic] = self._writer.add_channel(topic, "cdr", self._schemas[typename])
+        return self._channels[topic]
+
+    def _put(self, topic: str, t_ns: np.ndarray, values: dict[str, np.ndarray]) -> None:
+        self._writer.add_encoded(self._channel(topic), t_ns, self._layouts[topic], values)
+
+    def _static(self, t_ns: np.ndarray) -> None:
+        """The mounting as `/tf_static` once, before the first sample (readers meet it first)."""
+        if self.mounted and TF_STATIC not in self._channels and t_ns.size:
+            self._put(TF_STATIC, t_ns[:1], self.static_values())
+
+    def write_raw(self, t_ns, gyr, acc, mag=None, truth_quat=None) -> None:
+        """Raw samples: t_ns (N,) int64, gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) µT, in the
+        body frame (the sensor's when there is no mounting)."""
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        self._static(t_ns)
+        values, mag_values = self.raw_values(gyr, acc, mag)
+        if mag_values is not None:
+            self._put(MAG, t_ns, mag_values)
+        self._put(RAW, t_ns, values)
+        if truth_quat is not None:
+            self._put(TRUTH, t_ns, {"quat": self._to_world(np.asarray(truth_quat))})
+
+    def write_estimates(
+        self, t_ns, quat, attitude_std, rate=None, acc=None, attitude_cov=None, gyro_bias=None
+    ) -> None:
+        """Estimates: quat (N, 4) [w, x, y, z], attitude_std (N, 3) rad; rate (N, 3) rad/s, the
+        bias-corrected body rate, and acc (N, 3) m/s², the measured specific force, when known;
+        attitude_cov (N, 3, 3) rad², the local error's full covariance, when the filter gives it;
+        gyro_bias (N, 3) rad/s, body frame: `/imu/bias` at 10 Hz (the first sample of each
+        100 ms of log time; the bias moves slowly and a plot needs no more).
+
+        As `imu_filter_madgwick` and REP 145 have it, /imu/data carries the rate and acceleration
+        beside the orientation; a field not given is marked unknown (covariance[0] = -1) rather
+        than left at zeros that a consumer (robot_localization, say) would take for data. The
+        orientation covariance is given about the world's axes (`world_covariance`)."""
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        self._static(t_ns)
+        values, body_quat = self.estimate_values(quat, attitude_std, rate, acc, attitude_cov)
+        self._put(ESTIMATE, t_ns, values)
+        if self.tf:
+            self._put(TF, t_ns, {"quat": body_quat})
+        if gyro_bias is not None and t_ns.size:
+            slot = t_ns // BIAS_PERIOD_NS
+            keep = np.empty(slot.size, dtype=bool)
+            keep[0] = slot[0] != self._bias_slot
+            keep[1:] = slot[1:] != slot[:-1]
+            self._bias_slot = slot[-1]
+            if keep.any():
+                self._put(BIAS, t_ns[keep], {"vector": np.asarray(gyro_bias)[keep]})
 
     def flush(self) -> None:
         """End the chunk under way and push the file to the disk: all written so far is readable."""
@@ -261,11 +377,13 @@ class EstimatesMcapWriter:
         frame_id: str = FRAME,
         world: str = "enu",
         noise=None,
+        tf: bool = True,
     ) -> None:
         """`noise`: the `FilterParams` whose noise densities give the rate and acceleration
-        covariances (`noise_covariances`, at the first chunk's rate), the defaults if None."""
+        covariances (`noise_covariances`, at the first chunk's rate), the defaults if None;
+        `frame_id`, `world`, `tf`: as `McapWriter`'s."""
         self._writer = McapWriter(
-            path, level=level, workers=workers, frame_id=frame_id, world=world
+            path, level=level, workers=workers, frame_id=frame_id, world=world, tf=tf
         )  # opened now: a place we cannot write is said before any work
         self._noise = noise
         self._noise_set = False
@@ -276,6 +394,8 @@ class EstimatesMcapWriter:
         if not self._noise_set:  # the rate is known with the first chunk
             self._writer.set_noise_covariances(*noise_covariances(_rate_hz(recording), self._noise))
             self._noise_set = True
+            if recording.meta.get("mounting") is not None:  # a recording with its /tf_static
+                self._writer.set_mounting(recording.meta["mounting"])  # keeps it so
         t_ns = _t_ns(recording)
         self._writer.write_raw(t_ns, recording.gyr, recording.acc, recording.mag, recording.quat)
         seen = recording if filtered is None else filtered
@@ -283,6 +403,7 @@ class EstimatesMcapWriter:
         self._writer.write_estimates(
             t_ns, estimate.quat, estimate.attitude_std, rate, seen.acc,
             getattr(estimate, "attitude_cov", None),  # the full local covariance, if given
+            estimate.gyro_bias,
         )  # fmt: skip
         self._writer.flush()
 
@@ -304,17 +425,23 @@ def write_mcap(
     frame_id: str = FRAME,
     world: str = "enu",
     noise=None,
+    tf: bool = True,
+    mounting=None,
 ) -> None:
     """Write a whole recording (and optionally its estimate) as MCAP, `batch` samples of every
     topic at a time, so a streaming reader finds the topics side by side in the file. `frame_id`,
-    `world`, `noise`: as `EstimatesMcapWriter`'s."""
+    `world`, `noise`, `tf`: as `EstimatesMcapWriter`'s; `mounting`: as `McapWriter`'s (the
+    recording's samples are then in the body frame)."""
     t_ns = _t_ns(recording)
 
     def part(a, i, j):
         return None if a is None else a[i:j]
 
     gyro_cov, acc_cov = noise_covariances(_rate_hz(recording), noise)
-    with McapWriter(path, frame_id=frame_id, world=world, gyro_cov=gyro_cov, acc_cov=acc_cov) as w:
+    with McapWriter(
+        path, frame_id=frame_id, world=world, gyro_cov=gyro_cov, acc_cov=acc_cov, tf=tf,
+        mounting=mounting,
+    ) as w:  # fmt: skip
         for i in range(0, len(recording), batch):
             j = min(i + batch, len(recording))
             w.write_raw(
@@ -331,6 +458,7 @@ def write_mcap(
                     estimate.attitude_std[i:j],
                     recording.gyr[i:j] - estimate.gyro_bias[i:j],
                     recording.acc[i:j],
+                    gyro_bias=estimate.gyro_bias[i:j],
                 )
 
 
@@ -577,6 +705,44 @@ _NEEDED = {
 }
 
 
+def _static_mountings(payloads) -> dict[str, np.ndarray]:
+    """The rotations (sensor-to-body, (3, 3)) of the `base_link -> FRAME` transforms on
+    /tf_static, by FRAME."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from estimator import rotation
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    out = {}
+    for p in _rows(payloads):
+        try:
+            msg = store.deserialize_cdr(p, "tf2_msgs/msg/TFMessage")
+        except Exception:  # damaged: the samples are read as they are, with a note
+            warnings.warn("a /tf_static message does not decode; no mounting applied", stacklevel=3)
+            continue
+        for tr in msg.transforms:
+            r = tr.transform.rotation
+            q = np.array([r.w, r.x, r.y, r.z])
+            if tr.header.frame_id == BASE and abs(np.linalg.norm(q) - 1.0) < 1e-3:
+                out[tr.child_frame_id] = rotation.to_matrix(q / np.linalg.norm(q))
+    return out
+
+
+def _rows(payloads) -> list[bytes]:
+    return payloads if isinstance(payloads, list) else [r.tobytes() for r in payloads]
+
+
+def _frame_of(payloads, typename: str) -> str | None:
+    """header.frame_id of the first message of a batch (None if it does not decode)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    try:
+        first = _rows(payloads[:1])[0]
+        return get_typestore(Stores.ROS2_HUMBLE).deserialize_cdr(first, typename).header.frame_id
+    except Exception:  # the batch's own decoding below says what is wrong with it
+        return None
+
+
 def read_mcap(
     path: str | os.PathLike[str], topic: str | None = None, mag_topic: str | None = None
 ) -> Recording:
@@ -621,11 +787,25 @@ def iter_mcap(
         kinds[mag_name] = ("mag", "sensor_msgs/msg/MagneticField")
     if TRUTH in topics:
         kinds[TRUTH] = ("truth", "geometry_msgs/msg/QuaternionStamped")
+    if TF_STATIC in topics:
+        kinds[TF_STATIC] = ("static", "tf2_msgs/msg/TFMessage")
     meta = {"source": path, "format": "mcap", "topic": imu_topic}
-    aligner = align.Aligner((k for k, _ in kinds.values()), samples, meta)
+    aligner = align.Aligner((k for k, _ in kinds.values() if k != "static"), samples, meta)
     count = 0
+    # A static transform base_link -> the samples' frame, met before their first message (our
+    # recordings write it first): the samples are the sensor's, turned into the body frame here.
+    statics: dict[str, np.ndarray] = {}
+    mounts: dict[str, np.ndarray | None] = {}  # per stream, fixed at its first batch
     for tp, _, _, payloads in _messages(path, wanted=kinds.__contains__):
         stream, typename = kinds[tp]
+        if stream == "static":
+            statics.update(_static_mountings(payloads))
+            continue
+        if stream in ("imu", "mag") and stream not in mounts:
+            mounts[stream] = statics.get(_frame_of(payloads, typename)) if statics else None
+            if stream == "imu" and mounts[stream] is not None:
+                meta["mounting"] = mounts[stream].tolist()
+        mount = mounts.get(stream)
         try:
             t_ns, v = decode_batch(typename, payloads, _NEEDED[stream])
         except Exception as exc:  # rosbags' deserialiser on bytes that are not its type
@@ -636,10 +816,14 @@ def iter_mcap(
             )
             continue
         if stream == "imu":
-            aligner.add("imu", t_ns, v["angular_velocity"], v["linear_acceleration"])
+            gyr, acc = v["angular_velocity"], v["linear_acceleration"]
+            if mount is not None:  # v_body = R v_sensor
+                gyr, acc = gyr @ mount.T, acc @ mount.T
+            aligner.add("imu", t_ns, gyr, acc)
             count += t_ns.size
         elif stream == "mag":
-            aligner.add("mag", t_ns, v["magnetic_field"] * UT_PER_T)
+            mag = v["magnetic_field"] * UT_PER_T
+            aligner.add("mag", t_ns, mag if mount is None else mag @ mount.T)
         else:
             aligner.add("truth", t_ns, v["quat"])
         yield from aligner.chunks()
