@@ -27,6 +27,8 @@ class OrientationEstimate:
         attitude_std: (N, 3) rad, 1σ of the local error δθ (q_true = q ⊗ Exp(δθ)).
         rest: (N,) bool, rest detected.
         flags: (N,) uint8 bit set, see the boolean properties below.
+        attitude_cov_packed: (N, 6) rad², the attitude error's covariance about the world's
+            (ENU) x, y, z axes, packed (xx, yy, zz, xy, xz, yz); `attitude_cov` unpacks it.
     """
 
     quat: np.ndarray
@@ -34,6 +36,23 @@ class OrientationEstimate:
     attitude_std: np.ndarray
     rest: np.ndarray
     flags: np.ndarray
+    attitude_cov_packed: np.ndarray
+
+    @property
+    def attitude_cov(self) -> np.ndarray:
+        """(N, 3, 3) rad²: the attitude error's full covariance about the world's (ENU) x, y, z
+        axes, Σ_world = R Σ_δθ Rᵀ with R the body-to-world matrix of `quat` and Σ_δθ that of the
+        local error (q_true = q ⊗ Exp(δθ)); equivalently that of φ in q_true = Exp(φ) ⊗ q. These
+        are the axes of robot_localization's roll, pitch, yaw (sensor_msgs/Imu
+        orientation_covariance, REP-145): in 6D the unobservable heading's growing variance is
+        [2, 2] whatever the tilt. The unestimated accelerometer bias's tilt variance (the consider
+        term of `attitude_std`) is included on x and y. NaN before initialisation."""
+        c = self.attitude_cov_packed
+        out = np.empty((c.shape[0], 3, 3))
+        for k, (i, j) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
+            out[:, i, j] = c[:, k]
+            out[:, j, i] = c[:, k]
+        return out
 
     @property
     def acc_rejected(self) -> np.ndarray:

@@ -213,6 +213,18 @@ def _local_std(q, i, P, out, cv):
 
 
 @kernel
+def _world_cov(P, cov, i, cv):
+    """cov[i] = P_φφ + diag(cv, cv, 0), packed (xx, yy, zz, xy, xz, yz): the attitude error's
+    covariance about the world's axes, rad² (as the kernel's `_write_cov`)."""
+    cov[i, 0] = P[0, 0] + cv
+    cov[i, 1] = P[1, 1] + cv
+    cov[i, 2] = P[2, 2]
+    cov[i, 3] = 0.5 * (P[0, 1] + P[1, 0])
+    cov[i, 4] = 0.5 * (P[0, 2] + P[2, 0])
+    cov[i, 5] = 0.5 * (P[1, 2] + P[2, 1])
+
+
+@kernel
 def _apply(q, b, i, p0, p1, p2, b0, b1, b2):
     dq = qexp(p0, p1, p2)
     w, x, y, z = qmul(dq[0], dq[1], dq[2], dq[3], q[i, 0], q[i, 1], q[i, 2], q[i, 3])
@@ -227,9 +239,9 @@ def _apply(q, b, i, p0, p1, p2, b0, b1, b2):
 
 
 @kernel
-def rts(p, rec, nrec, nx, t, q, b, std):
-    """Smooth the forward estimate (q (N,4), b (N,3), std (N,3), overwritten) with nrec records;
-    p is the filter's parameter vector."""
+def rts(p, rec, nrec, nx, t, q, b, std, cov):
+    """Smooth the forward estimate (q (N,4), b (N,3), std (N,3), cov (N,6) packed world covariance,
+    overwritten) with nrec records; p is the filter's parameter vector."""
     if nrec < 1:
         return
     cv = tilt_consider_var(p)
@@ -259,6 +271,7 @@ def rts(p, rec, nrec, nx, t, q, b, std):
         _local_std(q, i1, Ps, sd, cv)
         for c in range(3):
             std[i1, c] = sd[c]
+        _world_cov(Ps, cov, i1, cv)
         _apply(q, b, i1, e[0], e[1], e[2], e[X_B], e[X_B + 1], e[X_B + 2])
         for k in range(nx):
             xc[k] = e[k] + row[R_DX + k]
@@ -324,6 +337,7 @@ def rts(p, rec, nrec, nx, t, q, b, std):
             )
             for c in range(3):
                 std[i, c] = sd[c]
+            _world_cov(Pn, cov, i, cv)
         for k in range(nx):
             e[k] = ep[k]
         for i in range(nx):
@@ -333,4 +347,5 @@ def rts(p, rec, nrec, nx, t, q, b, std):
     _local_std(q, i0, Ps, sd, cv)
     for c in range(3):
         std[i0, c] = sd[c]
+    _world_cov(Ps, cov, i0, cv)
     _apply(q, b, i0, e[0], e[1], e[2], e[X_B], e[X_B + 1], e[X_B + 2])

@@ -858,6 +858,19 @@ def tilt_consider_var(p):
 
 
 @njit(cache=True, inline="always")
+def _write_cov(out_cov, i, s, cv):
+    """out_cov[i] = the attitude error's covariance about the world's x, y, z (ENU) axes, rad²,
+    packed (xx, yy, zz, xy, xz, yz): P_φφ (φ is world-aligned: q_true = Exp(φ) ⊗ q, so this is
+    R Σ_δθ Rᵀ of the local error) plus the unmodelled accelerometer bias's tilt variance cv on x, y."""
+    out_cov[i, 0] = s[_pidx(0, 0)] + cv
+    out_cov[i, 1] = s[_pidx(1, 1)] + cv
+    out_cov[i, 2] = s[_pidx(2, 2)]
+    out_cov[i, 3] = s[_pidx(0, 1)]
+    out_cov[i, 4] = s[_pidx(0, 2)]
+    out_cov[i, 5] = s[_pidx(1, 2)]
+
+
+@njit(cache=True, inline="always")
 def _write_q(out_q, i, q0, q1, q2, q3, s, lead):
     """out_q[i] = q, predicted `lead` s past the timestamp with the last valid gyro sample less
     the bias (a sensor delay's compensation; the state itself is not moved)."""
@@ -888,6 +901,7 @@ def run(
     out_q,
     out_b,
     out_std,
+    out_cov,
     out_rest,
     out_flags,
     rec,
@@ -897,7 +911,8 @@ def run(
     """Process one chunk of samples, carrying the filter state in s (NSTATE) in place.
 
     t (N,) s; gyr (N,3) rad/s; acc (N,3) m/s²; mag (N,3) any unit (ignored unless has_mag);
-    outputs: out_q (N,4), out_b (N,3) rad/s, out_std (N,3) rad, out_rest (N,) bool, out_flags (N,) uint8,
+    outputs: out_q (N,4), out_b (N,3) rad/s, out_std (N,3) rad, out_cov (N,6) rad² (`_write_cov`),
+    out_rest (N,) bool, out_flags (N,) uint8,
     x: scratch of length NX (error mean); h: scratch of length 4*NX.
     If want_rec (the smoother), one record per block goes to rec (rows of rec_size(nx)); rec_n
     (int64, 2) holds the number written and a pending chain cut. The causal path passes a dummy.
@@ -912,6 +927,7 @@ def run(
     th_a2 = p[P_REST_ACC_TH] ** 2
     bmax = p[P_BIAS_MAX]
     lead = p[P_PREDICT_AHEAD]
+    cv = tilt_consider_var(p)
     q0 = s[S_Q]
     q1 = s[S_Q + 1]
     q2 = s[S_Q + 2]
@@ -1002,6 +1018,7 @@ def run(
                 for k in range(3):
                     out_b[i, k] = s[S_B + k]
                     out_std[i, k] = s[S_STD + k]
+                _write_cov(out_cov, i, s, cv)
                 _write_q(out_q, i, q0, q1, q2, q3, s, lead)
                 if want_rec and rec_n[0] < rec.shape[0]:
                     # record 0: the initial prior (no transition before it)
@@ -1022,6 +1039,8 @@ def run(
                 for k in range(3):
                     out_b[i, k] = s[S_B + k]
                     out_std[i, k] = np.nan
+                for k in range(6):
+                    out_cov[i, k] = np.nan
             out_rest[i] = False
             out_flags[i] = flags
             continue
@@ -1232,6 +1251,7 @@ def run(
         out_std[i, 0] = s[S_STD]
         out_std[i, 1] = s[S_STD + 1]
         out_std[i, 2] = s[S_STD + 2]
+        _write_cov(out_cov, i, s, cv)
         out_rest[i] = s[S_REST] > 0.0
         out_flags[i] = flags
     s[S_Q] = q0

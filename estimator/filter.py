@@ -116,6 +116,7 @@ class OrientationFilter:
             quat=np.empty((n, 4)),
             gyro_bias=np.empty((n, 3)),
             attitude_std=np.empty((n, 3)),
+            attitude_cov_packed=np.empty((n, 6)),
             rest=np.empty(n, dtype=bool),
             flags=np.empty(n, dtype=np.uint8),
         )
@@ -137,6 +138,7 @@ class OrientationFilter:
             est.quat,
             est.gyro_bias,
             est.attitude_std,
+            est.attitude_cov_packed,
             est.rest,
             est.flags,
             rec if want_rec else self._dummy_rec,

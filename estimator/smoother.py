@@ -39,5 +39,7 @@ def smooth(t, gyr, acc, mag=None, calibration=None, **params: float) -> Orientat
     rec = np.empty((n_rec, int(rec_size(nx))))
     rec_n = np.zeros(2, dtype=np.int64)
     est = fwd._run(t, gyr, acc, mag, rec, rec_n)
-    rts(fwd._p, rec, int(rec_n[0]), nx, t, est.quat, est.gyro_bias, est.attitude_std)
+    rts(fwd._p, rec, int(rec_n[0]), nx, t, est.quat, est.gyro_bias, est.attitude_std,
+        est.attitude_cov_packed,
+    )  # fmt: skip
     return est

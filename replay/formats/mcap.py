@@ -58,11 +58,14 @@ WORLDS = {"enu": WORLD, "ned": "world_ned"}
 ENU_TO_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
 
 
-def world_covariance(quat, attitude_std, attitude_cov=None) -> np.ndarray:
-    """(N, 9) row-major orientation covariance about the world's x, y, z axes, rad², from the
-    filter's local error (q_true = q ⊗ Exp(δθ), δθ in the body axes): its full covariance
-    `attitude_cov` (N, 3, 3) when given, else diag(`attitude_std`²) from its 1σ (N, 3). With R
-    the body-to-world matrix of `quat` (N, 4), δθ_world = R δθ, so Σ_world = R Σ Rᵀ.
+def world_covariance(quat, attitude_std, attitude_cov=None, world: str = "enu") -> np.ndarray:
+    """(N, 9) row-major orientation covariance about the output world's x, y, z axes, rad².
+
+    `attitude_cov` (N, 3, 3), when given, is the filter's full covariance about the ENU axes
+    (`OrientationEstimate.attitude_cov`, already R Σ_δθ Rᵀ); for `world` "ned" it is turned by
+    the ENU-to-NED matrix C (C Σ Cᵀ). Without it, the filter's local 1σ `attitude_std` (N, 3)
+    (q_true = q ⊗ Exp(δθ), δθ in the body axes) is taken as diag(σ²) and turned by R, the
+    body-to-world matrix of `quat` (N, 4, already in `world`): Σ_world = R diag(σ²) Rᵀ.
 
     Why the world's axes: robot_localization copies orientation_covariance into the covariance
     of its roll, pitch and yaw state, and for an IMU turns it only by the mounting's yaw
@@ -72,12 +75,17 @@ def world_covariance(quat, attitude_std, attitude_cov=None) -> np.ndarray:
     from estimator import rotation
 
     quat = np.asarray(quat, dtype=np.float64)
-    if attitude_cov is None:
-        local = np.asarray(attitude_std, dtype=np.float64) ** 2
-        local = local[:, :, None] * np.eye(3)  # diag(σ²) per sample
-    else:
-        local = np.asarray(attitude_cov, dtype=np.float64)
     out = np.full((quat.shape[0], 9), np.nan)
+    if attitude_cov is not None:
+        cov = np.asarray(attitude_cov, dtype=np.float64)
+        ok = np.all(np.isfinite(quat), axis=1) & np.all(np.isfinite(cov), axis=(1, 2))
+        if world != "enu":
+            c = rotation.to_matrix(ENU_TO_NED)
+            cov = c @ cov @ c.T
+        out[ok] = cov[ok].reshape(-1, 9)
+        return out
+    local = np.asarray(attitude_std, dtype=np.float64) ** 2
+    local = local[:, :, None] * np.eye(3)  # diag(σ²) per sample
     ok = np.all(np.isfinite(quat), axis=1) & np.all(np.isfinite(local), axis=(1, 2))
     if np.any(ok):
         r = rotation.to_matrix(quat[ok])
@@ -195,7 +203,8 @@ class McapWriter:
     ) -> None:
         """Estimates: quat (N, 4) [w, x, y, z], attitude_std (N, 3) rad; rate (N, 3) rad/s, the
         bias-corrected body rate, and acc (N, 3) m/s², the measured specific force, when known;
-        attitude_cov (N, 3, 3) rad², the local error's full covariance, when the filter gives it.
+        attitude_cov (N, 3, 3) rad², the filter's full covariance about the ENU axes
+        (`OrientationEstimate.attitude_cov`), when it gives it.
 
         As `imu_filter_madgwick` and REP 145 have it, /imu/data carries the rate and acceleration
         beside the orientation; a field not given is marked unknown (covariance[0] = -1) rather
@@ -203,7 +212,7 @@ class McapWriter:
         orientation covariance is given about the world's axes (`world_covariance`)."""
         t_ns = np.asarray(t_ns, dtype=np.int64)
         quat = self._to_world(np.asarray(quat, dtype=np.float64))
-        cov = world_covariance(quat, attitude_std, attitude_cov)
+        cov = world_covariance(quat, attitude_std, attitude_cov, self.world)
         values = {"quat": quat, "orientation_covariance": cov}
         unknown = np.zeros(9)
         unknown[0] = -1.0
@@ -282,7 +291,7 @@ class EstimatesMcapWriter:
         rate = seen.gyr - estimate.gyro_bias  # the bias is the calibrated gyro's
         self._writer.write_estimates(
             t_ns, estimate.quat, estimate.attitude_std, rate, seen.acc,
-            getattr(estimate, "attitude_cov", None),  # the full local covariance, if given
+            getattr(estimate, "attitude_cov", None),  # the full world covariance, if given
         )  # fmt: skip
         self._writer.flush()
 
@@ -314,6 +323,7 @@ def write_mcap(
         return None if a is None else a[i:j]
 
     gyro_cov, acc_cov = noise_covariances(_rate_hz(recording), noise)
+    cov = None if estimate is None else getattr(estimate, "attitude_cov", None)
     with McapWriter(path, frame_id=frame_id, world=world, gyro_cov=gyro_cov, acc_cov=acc_cov) as w:
         for i in range(0, len(recording), batch):
             j = min(i + batch, len(recording))
@@ -331,6 +341,7 @@ def write_mcap(
                     estimate.attitude_std[i:j],
                     recording.gyr[i:j] - estimate.gyro_bias[i:j],
                     recording.acc[i:j],
+                    part(cov, i, j),
                 )
 
 

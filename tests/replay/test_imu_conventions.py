@@ -39,30 +39,54 @@ def test_a_tilted_sensors_heading_variance_is_yaw_not_roll(tmp_path):
     np.testing.assert_allclose(cov, cov.T, atol=1e-18)
 
 
-def test_full_local_covariance_turned_into_world_axes(tmp_path):
-    """With the local error's full covariance given, the world covariance is R Σ Rᵀ (scipy's R):
-    the off-diagonal terms of a sensor tilted 45° carry the heading's variance back to yaw."""
+def test_full_world_covariance_written_as_given_and_turned_for_ned(tmp_path):
+    """The filter's full covariance (about ENU's axes) goes out unchanged, and for NED as C Σ Cᵀ
+    with C scipy's ENU-to-NED matrix."""
     rng = np.random.default_rng(0)
     n = 50
-    rot = Rotation.random(n, random_state=1)
-    q = rot.as_quat()[:, [3, 0, 1, 2]]
+    q = Rotation.random(n, random_state=1).as_quat()[:, [3, 0, 1, 2]]
     a = rng.normal(size=(n, 3, 3)) * 0.05
-    local = a @ np.swapaxes(a, 1, 2)
-    path = tmp_path / "full.mcap"
-    with mcap.McapWriter(path) as w:
-        std = np.sqrt(np.diagonal(local, axis1=1, axis2=2))
-        w.write_estimates(np.arange(n) * 1000, q, std, attitude_cov=local)
-    got = np.array(
-        [np.reshape(m.orientation_covariance, (3, 3)) for m in messages(path, "/imu/data")]
-    )
-    r = rot.as_matrix()
-    np.testing.assert_allclose(got, r @ local @ np.swapaxes(r, 1, 2), rtol=1e-12, atol=1e-18)
-    # The tilt case: 45° about x, all uncertainty along the world vertical, seen in body axes.
-    tilt = Rotation.from_euler("x", 45, degrees=True)
-    up_in_body = tilt.inv().apply([0, 0, 1.0])
-    local = 0.3**2 * np.outer(up_in_body, up_in_body)[None]
-    world = mcap.world_covariance(tilt.as_quat()[None, [3, 0, 1, 2]], None, local)
-    np.testing.assert_allclose(world.reshape(3, 3), np.diag([0, 0, 0.09]), atol=1e-15)
+    world = a @ np.swapaxes(a, 1, 2)
+    std = np.sqrt(np.diagonal(world, axis1=1, axis2=2))
+    c = Rotation.from_rotvec(np.pi * np.array([1.0, 1.0, 0.0]) / np.sqrt(2)).as_matrix()
+    for frame, want in (("enu", world), ("ned", c @ world @ c.T)):
+        path = tmp_path / f"full_{frame}.mcap"
+        with mcap.McapWriter(path, world=frame) as w:
+            w.write_estimates(np.arange(n) * 1000, q, std, attitude_cov=world)
+        got = np.array(
+            [np.reshape(m.orientation_covariance, (3, 3)) for m in messages(path, "/imu/data")]
+        )
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-18)
+
+
+def test_tilted_6d_sensors_growing_heading_variance_is_about_world_z(tmp_path):
+    """6D, turning at large tilts (synthetic fast-rotation, 120 s): the heading is unobservable and
+    its variance grows. In the file it grows on [8] (yaw about the world's z), the major axis of
+    the covariance is world z while the body is tilted 40°, and roll/pitch keep the tilt's
+    variance. The local 1σ alone (diag, turned by scipy's R) would leak the heading into [0]."""
+    from estimator import OrientationFilter, smooth
+
+    rec = synthetic.generate("fast-rotation", seed=1, duration_s=120, rate_hz=100)
+    t_ns = np.round(rec.t * 1e9).astype(np.int64)
+    k0, k1 = np.searchsorted(rec.t, [20.0, 119.0])
+    r = Rotation.from_quat(rec.quat[k1, [1, 2, 3, 0]]).as_matrix()
+    assert np.degrees(np.arccos(r[2, 2])) > 30.0  # the body's z is far from the vertical there
+    for est in (
+        OrientationFilter().update(rec.t, rec.gyr, rec.acc),
+        smooth(rec.t, rec.gyr, rec.acc),
+    ):
+        path = tmp_path / "tilted6d.mcap"
+        with mcap.McapWriter(path) as w:
+            w.write_estimates(t_ns, est.quat, est.attitude_std, attitude_cov=est.attitude_cov)
+        got = np.array(
+            [np.reshape(m.orientation_covariance, (3, 3)) for m in messages(path, "/imu/data")]
+        )
+        assert got[k1, 2, 2] > 3.0 * got[k0, 2, 2]  # the heading variance grows
+        assert got[k1, 2, 2] > 8.0 * max(got[k1, 0, 0], got[k1, 1, 1])  # about world z
+        assert abs(np.linalg.eigh(got[k1])[1][2, -1]) > 0.99  # major axis: world z
+        assert np.degrees(np.sqrt(got[k1, 0, 0])) < 1.0  # roll keeps the tilt's 1σ
+        diag_only = mcap.world_covariance(est.quat[k1 : k1 + 1], est.attitude_std[k1 : k1 + 1])
+        assert diag_only[0, 0] > 2.0 * got[k1, 0, 0]  # what the 1σ alone would have said
 
 
 def test_rate_and_acceleration_covariances_from_the_noise_densities(tmp_path):

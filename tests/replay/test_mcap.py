@@ -129,14 +129,17 @@ def test_written_file_reads_in_the_ros2_decoder(written):
         [[m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z] for m in data]
     )
     np.testing.assert_array_equal(got, est.quat)
-    # About the world's axes (robot_localization's roll, pitch, yaw): R diag(σ²) Rᵀ, R by scipy.
+    # About the world's axes (robot_localization's roll, pitch, yaw): the filter's full world
+    # covariance; turned into the body axes by scipy's R, its diagonal is the local 1σ² (to the
+    # turn within one correction block, at which the local 1σ is evaluated).
     from scipy.spatial.transform import Rotation
 
     for k in (len(data) // 2, len(data) - 1):
-        r = Rotation.from_quat(est.quat[k, [1, 2, 3, 0]]).as_matrix()
-        want = r @ np.diag(est.attitude_std[k] ** 2) @ r.T
         got_cov = np.asarray(data[k].orientation_covariance).reshape(3, 3)
-        np.testing.assert_allclose(got_cov, want, rtol=1e-9, atol=1e-18)
+        np.testing.assert_allclose(got_cov, est.attitude_cov[k], rtol=1e-12, atol=1e-18)
+        r = Rotation.from_quat(est.quat[k, [1, 2, 3, 0]]).as_matrix()
+        local_sd = np.sqrt(np.diag(r.T @ got_cov @ r))
+        np.testing.assert_allclose(local_sd, est.attitude_std[k], rtol=0.05)
     # Beside the orientation, as imu_filter_madgwick publishes it: the bias-corrected rate and the
     # measured acceleration (zeros there would read as data to a consumer such as robot_localization).
     rate = [[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in data]
