@@ -34,6 +34,7 @@ from ._kernel import (
     R_ROT2,
     R_SI,
     R_T,
+    heading_consider_var,
     process_noise,
     tilt_consider_var,
 )
@@ -196,29 +197,33 @@ def _solve(L, nx, v):
 
 
 @kernel
-def _local_std(q, i, P, out, cv):
-    """out = sqrt(diag(Rᵀ (P_φφ + diag(cv, cv, 0)) R)) with R = R(q[i]) (cv: the kernel's
-    tilt_consider_var)."""
+def _local_std(q, i, P, out, cv, ch):
+    """out = sqrt(diag(Rᵀ (P_φφ + diag(cv, cv, ch)) R)) with R = R(q[i]) (cv, ch: the kernel's
+    tilt_consider_var and, where the heading came from the magnetometer, heading_consider_var)."""
     r = qrotmat(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
     for c in range(3):
         r0 = r[c]
         r1 = r[3 + c]
         r2 = r[6 + c]
-        v = cv * (r0 * r0 + r1 * r1) + (
-            r0 * (P[0, 0] * r0 + P[0, 1] * r1 + P[0, 2] * r2)
-            + r1 * (P[1, 0] * r0 + P[1, 1] * r1 + P[1, 2] * r2)
-            + r2 * (P[2, 0] * r0 + P[2, 1] * r1 + P[2, 2] * r2)
+        v = (
+            cv * (r0 * r0 + r1 * r1)
+            + ch * r2 * r2
+            + (
+                r0 * (P[0, 0] * r0 + P[0, 1] * r1 + P[0, 2] * r2)
+                + r1 * (P[1, 0] * r0 + P[1, 1] * r1 + P[1, 2] * r2)
+                + r2 * (P[2, 0] * r0 + P[2, 1] * r1 + P[2, 2] * r2)
+            )
         )
         out[c] = math.sqrt(max(v, 0.0))
 
 
 @kernel
-def _world_cov(P, cov, i, cv):
-    """cov[i] = P_φφ + diag(cv, cv, 0), packed (xx, yy, zz, xy, xz, yz): the attitude error's
+def _world_cov(P, cov, i, cv, ch):
+    """cov[i] = P_φφ + diag(cv, cv, ch), packed (xx, yy, zz, xy, xz, yz): the attitude error's
     covariance about the world's axes, rad² (as the kernel's `_write_cov`)."""
     cov[i, 0] = P[0, 0] + cv
     cov[i, 1] = P[1, 1] + cv
-    cov[i, 2] = P[2, 2]
+    cov[i, 2] = P[2, 2] + ch
     cov[i, 3] = 0.5 * (P[0, 1] + P[1, 0])
     cov[i, 4] = 0.5 * (P[0, 2] + P[2, 0])
     cov[i, 5] = 0.5 * (P[1, 2] + P[2, 1])
@@ -239,12 +244,14 @@ def _apply(q, b, i, p0, p1, p2, b0, b1, b2):
 
 
 @kernel
-def rts(p, rec, nrec, nx, t, q, b, std, cov):
+def rts(p, rec, nrec, nx, t, q, b, std, cov, ih):
     """Smooth the forward estimate (q (N,4), b (N,3), std (N,3), cov (N,6) packed world covariance,
-    overwritten) with nrec records; p is the filter's parameter vector."""
+    overwritten) with nrec records; p is the filter's parameter vector; from sample ih on, the
+    heading came from the magnetometer (its consider term applies)."""
     if nrec < 1:
         return
     cv = tilt_consider_var(p)
+    chm = heading_consider_var(p)
     off_pp = R_DX + nx
     Ps = np.empty((nx, nx))
     Pn = np.empty((nx, nx))
@@ -268,10 +275,11 @@ def rts(p, rec, nrec, nx, t, q, b, std, cov):
         i1 = int(row[R_IDX])
         i0 = int(prev[R_IDX])
         # the block's last sample carries the forward estimate after injection: correct it by e
-        _local_std(q, i1, Ps, sd, cv)
+        ch = chm if i1 >= ih else 0.0
+        _local_std(q, i1, Ps, sd, cv, ch)
         for c in range(3):
             std[i1, c] = sd[c]
-        _world_cov(Ps, cov, i1, cv)
+        _world_cov(Ps, cov, i1, cv, ch)
         _apply(q, b, i1, e[0], e[1], e[2], e[X_B], e[X_B + 1], e[X_B + 2])
         for k in range(nx):
             xc[k] = e[k] + row[R_DX + k]
@@ -318,7 +326,8 @@ def rts(p, rec, nrec, nx, t, q, b, std, cov):
                 for j in range(nx):
                     Pn[i, j] += Pp[i, j]
         # interior samples: linear interpolation of the correction between the block ends
-        _local_std(q, i0, Pn, sd, cv)
+        ch = chm if i0 >= ih else 0.0
+        _local_std(q, i0, Pn, sd, cv, ch)
         t0 = t[i0]
         span = t[i1] - t0
         for i in range(i0 + 1, i1):
@@ -337,15 +346,16 @@ def rts(p, rec, nrec, nx, t, q, b, std, cov):
             )
             for c in range(3):
                 std[i, c] = sd[c]
-            _world_cov(Pn, cov, i, cv)
+            _world_cov(Pn, cov, i, cv, ch if i >= ih else 0.0)
         for k in range(nx):
             e[k] = ep[k]
         for i in range(nx):
             for j in range(nx):
                 Ps[i, j] = Pn[i, j]
     i0 = int(rec[0, R_IDX])
-    _local_std(q, i0, Ps, sd, cv)
+    ch = chm if i0 >= ih else 0.0
+    _local_std(q, i0, Ps, sd, cv, ch)
     for c in range(3):
         std[i0, c] = sd[c]
-    _world_cov(Ps, cov, i0, cv)
+    _world_cov(Ps, cov, i0, cv, ch)
     _apply(q, b, i0, e[0], e[1], e[2], e[X_B], e[X_B + 1], e[X_B + 2])

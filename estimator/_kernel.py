@@ -65,6 +65,7 @@ from ._layout import (
     P_MAG_GATE_T,
     P_MAG_GATE_TURN,
     P_MAG_HEADING_STD,
+    P_MAG_HEADING_UNMODELLED,
     P_MAG_MAX_REJECT_T,
     P_MAG_MIN_UNDIST_T,
     P_MAG_NEW_MIN_GYR,
@@ -836,11 +837,13 @@ def _relevel(s, p, T, nx):
 @kernel
 def _store_std(s, p):
     """1σ of the local error δθ = R^T φ: sqrt(diag(R^T (P_φφ + C) R)), C = the unmodelled
-    accelerometer bias's tilt variance on world x, y (`tilt_consider_var`)."""
+    accelerometer bias's tilt variance on world x, y (`tilt_consider_var`) and, once the heading
+    came from the magnetometer, its constant heading error on world z."""
     r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
     c = tilt_consider_var(p)
+    ch = heading_consider_var(p) * s[S_HINIT]
     for i in range(3):
-        acc = c * (r[i] * r[i] + r[3 + i] * r[3 + i])
+        acc = c * (r[i] * r[i] + r[3 + i] * r[3 + i]) + ch * r[6 + i] * r[6 + i]
         for j in range(3):
             rji = r[3 * j + i]
             for k in range(3):
@@ -857,14 +860,22 @@ def tilt_consider_var(p):
     return (p[P_ACC_BIAS_UNMODELLED] / 9.80665) ** 2
 
 
+@kernel
+def heading_consider_var(p):
+    """rad² on world z: the magnetometer's constant heading error (residual iron), reported in the
+    1σ but not in P, once the heading came from the magnetometer (S_HINIT)."""
+    return p[P_MAG_HEADING_UNMODELLED] ** 2
+
+
 @njit(cache=True, inline="always")
-def _write_cov(out_cov, i, s, cv):
+def _write_cov(out_cov, i, s, cv, ch):
     """out_cov[i] = the attitude error's covariance about the world's x, y, z (ENU) axes, rad²,
     packed (xx, yy, zz, xy, xz, yz): P_φφ (φ is world-aligned: q_true = Exp(φ) ⊗ q, so this is
-    R Σ_δθ Rᵀ of the local error) plus the unmodelled accelerometer bias's tilt variance cv on x, y."""
+    R Σ_δθ Rᵀ of the local error) plus the unmodelled accelerometer bias's tilt variance cv on x, y
+    and, once the heading came from the magnetometer (S_HINIT = 1), its constant error ch on z."""
     out_cov[i, 0] = s[_pidx(0, 0)] + cv
     out_cov[i, 1] = s[_pidx(1, 1)] + cv
-    out_cov[i, 2] = s[_pidx(2, 2)]
+    out_cov[i, 2] = s[_pidx(2, 2)] + ch * s[S_HINIT]
     out_cov[i, 3] = s[_pidx(0, 1)]
     out_cov[i, 4] = s[_pidx(0, 2)]
     out_cov[i, 5] = s[_pidx(1, 2)]
@@ -915,7 +926,8 @@ def run(
     out_rest (N,) bool, out_flags (N,) uint8,
     x: scratch of length NX (error mean); h: scratch of length 4*NX.
     If want_rec (the smoother), one record per block goes to rec (rows of rec_size(nx)); rec_n
-    (int64, 2) holds the number written and a pending chain cut. The causal path passes a dummy.
+    (int64, 3) holds the number written, a pending chain cut, and the first sample whose heading
+    came from the magnetometer (min with what it holds). The causal path passes a dummy.
     """
     n = t.shape[0]
     grange = p[P_GYR_RANGE]
@@ -928,6 +940,7 @@ def run(
     bmax = p[P_BIAS_MAX]
     lead = p[P_PREDICT_AHEAD]
     cv = tilt_consider_var(p)
+    ch = heading_consider_var(p)
     q0 = s[S_Q]
     q1 = s[S_Q + 1]
     q2 = s[S_Q + 2]
@@ -999,6 +1012,8 @@ def run(
                 q0, q1, q2, q3 = qnormalize(qq[0], qq[1], qq[2], qq[3])
                 s[S_INIT] = 1.0
                 s[S_HINIT] = 1.0 if heading else 0.0
+                if heading:
+                    rec_n[2] = min(rec_n[2], i)
                 s[S_T] = ti
                 _init_covariance(s, p, heading)
                 _reset_block(s)
@@ -1018,7 +1033,7 @@ def run(
                 for k in range(3):
                     out_b[i, k] = s[S_B + k]
                     out_std[i, k] = s[S_STD + k]
-                _write_cov(out_cov, i, s, cv)
+                _write_cov(out_cov, i, s, cv, ch)
                 _write_q(out_q, i, q0, q1, q2, q3, s, lead)
                 if want_rec and rec_n[0] < rec.shape[0]:
                     # record 0: the initial prior (no transition before it)
@@ -1049,6 +1064,7 @@ def run(
             # first magnetometer sample after a 6D start: take the heading from it
             q0, q1, q2, q3 = _heading_from_mag(q0, q1, q2, q3, mx, my, mz)
             s[S_HINIT] = 1.0
+            rec_n[2] = min(rec_n[2], i)
             s[_pidx(2, 2)] = p[P_INIT_HEADING_STD] ** 2
             r = qrotmat(q0, q1, q2, q3)
             rec_n[1] = 1  # the nominal heading jumped: the smoother does not smooth across it
@@ -1251,7 +1267,7 @@ def run(
         out_std[i, 0] = s[S_STD]
         out_std[i, 1] = s[S_STD + 1]
         out_std[i, 2] = s[S_STD + 2]
-        _write_cov(out_cov, i, s, cv)
+        _write_cov(out_cov, i, s, cv, ch)
         out_rest[i] = s[S_REST] > 0.0
         out_flags[i] = flags
     s[S_Q] = q0

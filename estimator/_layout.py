@@ -71,7 +71,10 @@ P_REST_NOISE_FACTOR = 47  # rest thresholds are at least this × the measured wh
 P_REST_NOISE_TAU = 48  # s, time constant of that noise estimate
 P_REST_DIR_TH = 49  # rad the low-passed accelerometer may turn while the sensor counts as still
 P_ACC_BIAS_UNMODELLED = 50  # m/s²: accelerometer bias not estimated, added to the reported tilt 1σ
-NPARAM = 51
+P_MAG_HEADING_UNMODELLED = (
+    51  # rad: constant magnetometer heading error (residual iron), added to the heading 1σ
+)
+NPARAM = 52
 
 # ---- state vector
 S_Q = 0  # 4: quaternion [w, x, y, z]

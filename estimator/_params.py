@@ -80,6 +80,14 @@ class FilterParams:
             accelerometer, a bias: the gyro bias bound is the only guard.)
     Magnetometer (heading only)
         mag_heading_std_rad, mag_corr_time_s: residual heading disturbance and its correlation time.
+        mag_heading_unmodelled_std_rad: 1σ of the magnetometer's constant heading error (residual
+            hard/soft iron after calibration: a bias b on a horizontal field B_h turns the heading
+            by b/B_h, the same every block, so averaging does not shrink it). Added to the reported
+            heading variance as a consider term once the heading came from the magnetometer (P and
+            the estimate are unchanged). 0.04 rad (2.3°): the synthetic SensorModel's 2 µT on its
+            24.5 µT horizontal field is 4.7° for a still sensor, about half that on average over a
+            turning one's headings (the body-fixed error turns with it); set it from the
+            calibration's residual.
         mag_norm_th (relative), mag_dip_th_rad: disturbance thresholds against the accepted field.
         mag_ref_tau_s: time constant of the accepted field's norm/dip.
         mag_new_field_time_s, mag_new_min_gyr_rad_s: accept a new field after it stays consistent
@@ -134,6 +142,7 @@ class FilterParams:
     rest_noise_tau_s: float = 2.0
     rest_dir_th_rad: float = 0.3 * _DEG
     mag_heading_std_rad: float = 3.0 * _DEG
+    mag_heading_unmodelled_std_rad: float = 0.04
     mag_corr_time_s: float = 2.0
     mag_norm_th: float = 0.1
     mag_dip_th_rad: float = 10.0 * _DEG
@@ -232,6 +241,7 @@ class FilterParams:
         p[L.P_REST_MIN_T] = self.rest_min_time_s
         p[L.P_REST_BIAS_FLOOR] = self.rest_bias_floor_rad_s
         p[L.P_MAG_HEADING_STD] = self.mag_heading_std_rad
+        p[L.P_MAG_HEADING_UNMODELLED] = self.mag_heading_unmodelled_std_rad
         p[L.P_MAG_CORR_T] = self.mag_corr_time_s
         p[L.P_MAG_NORM_TH] = self.mag_norm_th
         p[L.P_MAG_DIP_TH] = self.mag_dip_th_rad

@@ -88,7 +88,7 @@ class OrientationFilter:
         self._x = np.zeros(L.NX)
         self._h = np.zeros(4 * L.NX)
         self._dummy_rec = np.zeros((1, 1))
-        self._dummy_rec_n = np.zeros(2, dtype=np.int64)
+        self._dummy_rec_n = np.zeros(3, dtype=np.int64)
 
     def update(self, t, gyr, acc, mag=None) -> OrientationEstimate:
         """Process samples.

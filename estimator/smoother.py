@@ -37,9 +37,9 @@ def smooth(t, gyr, acc, mag=None, calibration=None, **params: float) -> Orientat
     # a block ends once its integrated time reaches update_period_s, so this bounds the count
     n_rec = min(n, math.ceil((t[-1] - t[0]) / fwd.params.update_period_s) + 2)
     rec = np.empty((n_rec, int(rec_size(nx))))
-    rec_n = np.zeros(2, dtype=np.int64)
+    rec_n = np.array([0, 0, n], dtype=np.int64)  # count, pending cut, first magnetometer heading
     est = fwd._run(t, gyr, acc, mag, rec, rec_n)
     rts(fwd._p, rec, int(rec_n[0]), nx, t, est.quat, est.gyro_bias, est.attitude_std,
-        est.attitude_cov_packed,
+        est.attitude_cov_packed, int(rec_n[2]),
     )  # fmt: skip
     return est

@@ -81,3 +81,26 @@ def score(per_trial: Iterable[dict[str, float]]) -> dict[str, float]:
     if not rows:
         raise ValueError("score needs at least one trial")
     return {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+
+
+def attitude_nees(q_est: np.ndarray, q_ref: np.ndarray, cov: np.ndarray, tilt_only: bool = False):
+    """Per-sample normalised estimation error squared of attitude, and its degrees of freedom.
+
+    q_est, q_ref (N, 4) [w, x, y, z] body to world; cov (N, 3, 3) rad², the estimate's covariance
+    about the world's axes (`OrientationEstimate.attitude_cov`). The error φ is the world-frame
+    rotation vector with q_ref = Exp(φ) ⊗ q_est; NEES = φᵀ Σ⁻¹ φ, expectation 3 (2 with
+    `tilt_only`: φ's horizontal part against Σ's upper-left 2x2, the inclination's dof, for 6D
+    where heading is unobservable). Returns (nees (N,), dof); NaN where q or cov is not finite.
+    """
+    e = rotation.multiply(np.asarray(q_ref, dtype=np.float64), rotation.conjugate(q_est))
+    phi = rotation.to_rotvec(e)
+    cov = np.asarray(cov, dtype=np.float64)
+    k = 2 if tilt_only else 3
+    phi, cov = phi[:, :k], cov[:, :k, :k]
+    ok = np.all(np.isfinite(phi), axis=1) & np.all(np.isfinite(cov), axis=(1, 2))
+    out = np.full(phi.shape[0], np.nan)
+    if np.any(ok):
+        out[ok] = np.einsum(
+            "ni,ni->n", phi[ok], np.linalg.solve(cov[ok], phi[ok][:, :, None])[:, :, 0]
+        )
+    return out, k

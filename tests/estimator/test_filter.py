@@ -115,10 +115,11 @@ def test_smooth_motion_inclination_rmse_below_half_degree():
     e = incl_deg(out.quat, sig["quat"])[t > 5.0]
     assert math.sqrt(np.mean(e**2)) < 0.5
     # with a magnetometer all three axes are observable: the reported 1σ matches the achieved error
-    # (this accelerometer has no bias: declared, so the 1σ does not allow for one)
-    out9 = OrientationFilter(acc_bias_unmodelled_std_m_s2=0.0).update(
-        sig["t"], sig["gyr"], sig["acc"], sig["mag"]
-    )
+    # (this accelerometer has no bias and this magnetometer no residual iron: declared, so the
+    # 1σ does not allow for them)
+    out9 = OrientationFilter(
+        acc_bias_unmodelled_std_m_s2=0.0, mag_heading_unmodelled_std_rad=0.0
+    ).update(sig["t"], sig["gyr"], sig["acc"], sig["mag"])
     tot = np.rad2deg(error_angles(out9.quat, sig["quat"])["total"])[t > 5.0]
     rms = math.sqrt(np.mean(tot**2))
     std = np.rad2deg(np.linalg.norm(out9.attitude_std[t > 5.0], axis=1)).mean()
