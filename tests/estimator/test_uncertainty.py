@@ -47,8 +47,37 @@ def test_attitude_nees_within_a_factor_two(scenario):
                     ref = np.einsum("ni,ni->n", phi, np.linalg.solve(c, phi[:, :, None])[:, :, 0])
                     np.testing.assert_allclose(nees[keep], ref, rtol=1e-6)
                     along = np.einsum("ni,nij,nj->n", phi, c, phi) / np.einsum("ni,ni->n", phi, phi)
-                    beyond = np.linalg.norm(phi, axis=1) > 3 * np.sqrt(along)
+                    err = np.linalg.norm(phi, axis=1)
+                    beyond = err > 3 * np.sqrt(along)
                     assert beyond.mean() < 0.01, (kind, beyond.mean())
+                    # an error of 10° never comes with a 1σ (along it) under 3°
+                    assert not np.any((err > np.radians(10)) & (np.sqrt(along) < np.radians(3)))
     means = {k: float(np.mean(v)) for k, v in per.items()}
     for k, m in means.items():
         assert 0.5 <= m <= 2.0, (scenario, k, means, per)
+
+
+@pytest.mark.parametrize("scenario", ["static", "slow-rotation", "translation", "gimbal-lock"])
+def test_6d_heading_sigma_grows_and_9d_does_not(scenario):
+    """Without a magnetometer the heading is unobservable: its variance (world z, the full
+    covariance's [2, 2]) never shrinks and grows over 2 minutes, up to heading_var_max_rad2;
+    with one it stays bounded. Causal and smoother."""
+    rec = synthetic.generate(scenario, seed=1, duration_s=120)
+    ks = np.searchsorted(rec.t, np.arange(20.0, 120.0, 10.0))
+    for est in (
+        OrientationFilter().update(rec.t, rec.gyr, rec.acc),
+        smooth(rec.t, rec.gyr, rec.acc),
+    ):
+        zz = est.attitude_cov[ks, 2, 2]
+        assert np.all(np.diff(zz) >= -1e-12 * zz[1:]), zz  # never shrinks
+        grow = 2.0 if scenario != "static" else 1.5  # still: the gyro's white noise only
+        assert np.sqrt(zz[-1]) > grow * np.sqrt(zz[0]), np.degrees(np.sqrt(zz))
+    capped = OrientationFilter(heading_var_max_rad2=np.radians(0.2) ** 2)
+    zz = capped.update(rec.t, rec.gyr, rec.acc).attitude_cov[:, 2, 2]
+    assert np.nanmax(zz) <= np.radians(0.2) ** 2 * (1 + 1e-9)
+    for est in (
+        OrientationFilter().update(rec.t, rec.gyr, rec.acc, rec.mag),
+        smooth(rec.t, rec.gyr, rec.acc, rec.mag),
+    ):
+        zz = est.attitude_cov[ks, 2, 2]
+        assert zz[-1] < 1.5 * zz[0], np.degrees(np.sqrt(zz))  # the magnetometer holds it
