@@ -1,9 +1,9 @@
 """Attitude NEES of the filter and the smoother on the synthetic scenarios (exact truth).
 
-Per scenario: the mean NEES per degree of freedom over the last 5/6 of the recording (9D: 3 dof
-against the full world covariance; 6D: the 2 tilt dof), the fraction of samples whose error
-exceeds 3x the 1σ along it, and the worst error among samples with a 1σ under 3°.
-`python benchmarks/nees.py [--seeds 0 1] [--duration 60]`.
+Per scenario and seed: the mean NEES per degree of freedom over the last 5/6 of the recording (9D:
+3 dof against the full world covariance; 6D: the 2 tilt dof), and its mean over the seeds (the
+sensor's constant errors are drawn per seed, so one seed is one draw of them); expectation 1.
+`python benchmarks/nees.py [--seeds 0 1 2 3] [--duration 60]`.
 """
 
 from __future__ import annotations
@@ -41,21 +41,23 @@ def measure(scenario: str, seed: int, duration_s: float, mag: bool, **params) ->
 
 def main() -> None:
     args = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    args.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    args.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
     args.add_argument("--duration", type=float, default=60.0)
     args.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     a = args.parse_args()
     print("| scenario | seed | 9D causal | 9D smoother | 6D tilt causal | 6D tilt smoother |")
     print("| --- | --- | --- | --- | --- | --- |")
     for sc in a.scenarios:
+        rows = []
         for seed in a.seeds:
             r9 = measure(sc, seed, a.duration, True)
             r6 = measure(sc, seed, a.duration, False)
+            rows.append([r9["causal"], r9["smoother"], r6["causal"], r6["smoother"]])
             print(
-                f"| {sc} | {seed} | {r9['causal']:.2f} | {r9['smoother']:.2f} "
-                f"| {r6['causal']:.2f} | {r6['smoother']:.2f} |",
-                flush=True,
+                f"| {sc} | {seed} | " + " | ".join(f"{v:.2f}" for v in rows[-1]) + " |", flush=True
             )
+        mean = np.mean(rows, axis=0)
+        print(f"| **{sc}** | mean | " + " | ".join(f"**{v:.2f}**" for v in mean) + " |", flush=True)
 
 
 if __name__ == "__main__":
