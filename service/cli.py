@@ -503,20 +503,30 @@ _EXTRAS = {
 }
 
 
-def _stop_quietly_while_starting() -> None:
+def _stop_quietly_while_starting(process: bool) -> None:
     """Until the daemon installs its own handler (after its imports, ~1 s): a SIGTERM then is a
-    stop asked for before anything started, so exit 0, not killed by the signal."""
+    stop asked for before anything started, so exit 0, not killed by the signal. In the program
+    itself (`process`) the exit is immediate: an exception raised from the handler can land
+    inside an extension module's import (NumPy's C core importing datetime), which turns it into
+    an ImportError traceback; nothing is open yet that an immediate exit could lose."""
     import signal
 
     def stop(signum, frame):
-        raise SystemExit(0)
+        if not process:
+            raise SystemExit(0)
+        for stream in (sys.stdout, sys.stderr):  # no import here: one may be under way
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(0)
 
     signal.signal(signal.SIGTERM, stop)
 
 
 def main(argv: list[str] | None = None) -> int:
     if (sys.argv[1:] if argv is None else argv)[:1] == ["daemon"]:
-        _stop_quietly_while_starting()
+        _stop_quietly_while_starting(process=argv is None)
     try:
         args = build_parser().parse_args(argv)
     except KeyboardInterrupt:
