@@ -632,7 +632,7 @@ class Daemon:
                 est.gyro_bias[-1],
             )  # fmt: skip
         if rec is not None:
-            rec.submit(t_ns, gyr, acc, mag, est.quat, est.attitude_std, rate, est.attitude_cov)
+            rec.submit(t_ns, gyr, acc, mag, est.quat, est.attitude_std, rate)
         self._last_rec = out[-1]  # the status and the display derive their fields from it
 
     def _count_saturated(self, sat: np.ndarray, gyr: np.ndarray, acc: np.ndarray) -> None:

@@ -59,7 +59,6 @@ class _Batch:
     quat: np.ndarray
     attitude_std: np.ndarray
     rate: np.ndarray
-    attitude_cov: np.ndarray | None = None  # (N, 3, 3) rad² about ENU (the filter's full one)
 
 
 def _imu_covariances(seg: _Segment) -> dict:
@@ -165,8 +164,8 @@ class Recorder:
     def submit_segment(self, filter_state: dict, t0_ns: int, meta: dict) -> None:
         self._put(_Segment(filter_state, t0_ns, meta))
 
-    def submit(self, t_ns, gyr, acc, mag, quat, attitude_std, rate, attitude_cov=None) -> None:
-        self._put(_Batch(t_ns, gyr, acc, mag, quat, attitude_std, rate, attitude_cov))
+    def submit(self, t_ns, gyr, acc, mag, quat, attitude_std, rate) -> None:
+        self._put(_Batch(t_ns, gyr, acc, mag, quat, attitude_std, rate))
 
     def _put(self, item) -> None:
         if self.state != "recording":
@@ -299,13 +298,7 @@ class Recorder:
         gyr, rate, acc = cat("gyr"), cat("rate"), cat("acc")
         self._writer.write_raw(t_ns, gyr, acc, cat("mag"))
         self._writer.write_estimates(
-            t_ns,
-            cat("quat"),
-            cat("attitude_std"),
-            rate,
-            acc,
-            cat("attitude_cov"),
-            gyro_bias=gyr - rate,
+            t_ns, cat("quat"), cat("attitude_std"), rate, acc, gyro_bias=gyr - rate
         )
         self.samples_written += len(t_ns)
 

@@ -251,16 +251,3 @@ def test_a_replay_of_a_mounted_recording_keeps_the_sensors_axes(mounted_recordin
     raw_a = np.array([vec(m.linear_acceleration) for m in a["/imu/data_raw"]])
     raw_b = np.array([vec(m.linear_acceleration) for m in b["/imu/data_raw"]])
     np.testing.assert_allclose(raw_b, raw_a, atol=1e-12)
-
-
-def test_a_recordings_orientation_covariance_is_the_filters_full_one(mounted_recording):
-    """The daemon records the filter's full world covariance (cross terms too), turned into the
-    recording's NED world: the replay of the same recording gives the same matrix."""
-    est, _ = replay_segment(mounted_recording)
-    msgs = by_topic(mounted_recording)["/imu/data"]
-    recorded = np.array([np.asarray(m.orientation_covariance) for m in msgs]).reshape(-1, 3, 3)
-    c = Rotation.from_quat(mcap.ENU_TO_NED[[1, 2, 3, 0]]).as_matrix()
-    expected = c @ est.attitude_cov @ c.T
-    assert recorded.shape == expected.shape
-    # cross terms to the digit: R diag(σ²) Rᵀ, the fallback, differs from it by ~1e-5 rad²
-    np.testing.assert_allclose(recorded, expected, rtol=1e-9, atol=1e-15)
