@@ -114,16 +114,21 @@ class Aligner:
                 quat[hit] = qv[idx[hit]]
                 self._truth = (qt[qt > t[-1]], qv[qt > t[-1]])
         meta = dict(self._meta, t_ns=t, t0_ns=self._t0)
-        dt = np.diff(t)
         return Recording(
             t=(t - self._t0).astype(np.float64) / 1e9,
             gyr=gyr,
             acc=acc,
             mag=mag,
             quat=quat,
-            rate_hz=float(1e9 / np.median(dt)) if dt.size else float("nan"),
+            rate_hz=rate_hz_of(t),
             meta=meta,
         )
+
+
+def rate_hz_of(t_ns: np.ndarray) -> float:
+    """The sample rate, Hz, of int64 ns stamps: from their median spacing (NaN for one sample)."""
+    dt = np.diff(t_ns)
+    return float(1e9 / np.median(dt)) if dt.size else float("nan")
 
 
 def concat(chunks: Iterable[Recording]) -> Recording:

@@ -108,14 +108,13 @@ def read_dataflash(
         q_ned = rotation.from_euler(att[:, [3, 2, 1]], "ZYX", degrees=True)  # yaw, pitch, roll
         quat = align.enu_from_ned(align.slerp_onto(t_att, q_ned, t_us))
     t_ns = t_us * 1000
-    dt = np.diff(t_ns)
     return Recording(
         t=(t_ns - t_ns[0]).astype(np.float64) / 1e9,
         gyr=imu[:, 1:4],
         acc=imu[:, 4:7],
         mag=mag,
         quat=quat,
-        rate_hz=float(1e9 / np.median(dt)) if dt.size else float("nan"),
+        rate_hz=align.rate_hz_of(t_ns),
         meta={
             "source": path,
             "format": "ardupilot",

@@ -16,6 +16,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from replay.formats.align import rate_hz_of
 from replay.formats.textlines import CompleteLines, check_text_file
 from replay.recording import Recording
 
@@ -151,13 +152,12 @@ def iter_can(
                 continue
             t0 = int(batch.t_ns[0]) if t0 is None else t0
             count += len(batch)
-            dt = np.diff(batch.t_ns)
             yield Recording(
                 t=(batch.t_ns - t0).astype(np.float64) / 1e9,
                 gyr=batch.gyr,
                 acc=batch.acc,
                 mag=batch.mag,
-                rate_hz=float(1e9 / np.median(dt)) if dt.size else float("nan"),
+                rate_hz=rate_hz_of(batch.t_ns),
                 meta={**meta, "t_ns": batch.t_ns, "t0_ns": t0, "can_stats": stats},
             )
     finally:

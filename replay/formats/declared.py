@@ -285,8 +285,7 @@ def read_declared(path: str | os.PathLike[str], layout=None) -> Recording:
     quat = block(4, 1.0) if layout.quat else None
     if quat is not None and layout.quat_world == "ned":
         quat = align.enu_from_ned(quat)
-    dt = np.diff(t_ns)
-    rate = layout.rate_hz or (float(1e9 / np.median(dt)) if dt.size else float("nan"))
+    rate = layout.rate_hz or align.rate_hz_of(t_ns)
     t0 = int(t_ns[0])
     return Recording(
         t=(t_ns - t0).astype(np.float64) / 1e9,

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from replay.formats.align import rate_hz_of
 from replay.formats.textlines import CompleteLines, check_text_file
 from replay.recording import Recording
 
@@ -182,7 +183,7 @@ def iter_euroc(path: str | os.PathLike[str], samples: int = 65536) -> Iterator[R
                 gyr=v[:, 0:3],
                 acc=v[:, 3:6],
                 quat=quat,
-                rate_hz=float(1e9 / np.median(np.diff(t_ns))) if t_ns.size > 1 else float("nan"),
+                rate_hz=rate_hz_of(t_ns),
                 meta={
                     "source": str(imu),
                     "format": "euroc",

@@ -116,14 +116,13 @@ def read_ulog(
     att = _topic(ulog, path, "vehicle_attitude", 0, required=False)
     quat = _reference(att, path, t) if att is not None and len(att["timestamp"]) > 1 else None
     t_ns = t * 1000
-    dt = np.diff(t_ns)
     return Recording(
         t=(t_ns - t_ns[0]).astype(np.float64) / 1e9,
         gyr=gyr,
         acc=acc,
         mag=mag,
         quat=quat,
-        rate_hz=float(1e9 / np.median(dt)) if dt.size else float("nan"),
+        rate_hz=align.rate_hz_of(t_ns),
         meta={
             "source": path,
             "format": "ulog",
