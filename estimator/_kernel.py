@@ -102,68 +102,6 @@ from ._layout import (
     R_ROT2,
     R_SI,
     R_T,
-    S_A,
-    S_A2,
-    S_ALP,
-    S_ALP0,
-    S_ALPHA,
-    S_AN,
-    S_AN2,
-    S_APREV,
-    S_AW,
-    S_B,
-    S_BA,
-    S_BCLIP_T,
-    S_BT,
-    S_DIR_T,
-    S_DTC,
-    S_FLAGS,
-    S_GLP,
-    S_GN,
-    S_GN2,
-    S_GOOD,
-    S_GPREV,
-    S_GS,
-    S_GT,
-    S_HINIT,
-    S_INIT,
-    S_KP,
-    S_KV,
-    S_LP_INIT,
-    S_MCAND_D,
-    S_MCAND_N,
-    S_MCAND_T,
-    S_MDIST,
-    S_MDLP,
-    S_MGATE_T,
-    S_MN,
-    S_MPHH,
-    S_MREF_D,
-    S_MREF_N,
-    S_MREJ_T,
-    S_MROT,
-    S_MROTH,
-    S_MS,
-    S_MUND_T,
-    S_NALPHA,
-    S_NGAP,
-    S_NRELEVEL,
-    S_NSKIP_A,
-    S_NSKIP_G,
-    S_NSKIP_M,
-    S_P,
-    S_PP,
-    S_Q,
-    S_QBEYOND,
-    S_RELEVEL_T,
-    S_REST,
-    S_REST_T,
-    S_ROT,
-    S_ROT2,
-    S_SI,
-    S_STD,
-    S_T,
-    S_V,
     X_B,
     X_BA,
     X_P,
@@ -173,14 +111,9 @@ from ._scalar import jl_coeffs, qexp, qmul, qnormalize, qrenorm, qrotmat, tilt_q
 from .params import G
 
 
-@njit(cache=True, inline="always")
-def _pidx(i, j):
-    return S_P + i * NX + j
-
-
 @kernel
-def _update_1(s, x, h, y, r, tilt_ok, nx):
-    """Scalar Kalman update y = h·x + v, var(v) = r, on the error mean x (NX) and P inside s.
+def _update_1(st, x, h, y, r, tilt_ok, nx):
+    """Scalar Kalman update y = h·x + v, var(v) = r, on the error mean x (NX) and st.P.
 
     h holds the measurement row in h[:NX]; h[NX:] is scratch for P h. If tilt_ok is False the gain
     on φx, φy is zeroed (heading-only correction) and P is updated in Joseph form, which stays
@@ -191,7 +124,7 @@ def _update_1(s, x, h, y, r, tilt_ok, nx):
         for j in range(nx):
             hj = h[j]
             if hj != 0.0:
-                a += s[_pidx(i, j)] * hj
+                a += st.P[i, j] * hj
         h[NX + i] = a
     sv = r
     hx = 0.0
@@ -206,7 +139,7 @@ def _update_1(s, x, h, y, r, tilt_ok, nx):
         for i in range(nx):
             ki = h[NX + i] * inv
             for j in range(nx):
-                s[_pidx(i, j)] -= ki * h[NX + j]
+                st.P[i, j] -= ki * h[NX + j]
             x[i] += ki * innov
     else:
         # K = Ph/S with K[φx] = K[φy] = 0;  Joseph: P' = P − K(Ph)^T − (Ph)K^T + K K^T S
@@ -215,32 +148,33 @@ def _update_1(s, x, h, y, r, tilt_ok, nx):
             pi = h[NX + i]
             for j in range(nx):
                 kj = 0.0 if j < 2 else h[NX + j] * inv
-                s[_pidx(i, j)] += -ki * h[NX + j] - pi * kj + ki * kj * sv
+                st.P[i, j] += -ki * h[NX + j] - pi * kj + ki * kj * sv
             x[i] += ki * innov
     return innov * innov / sv
 
 
 @kernel
-def _init_covariance(s, p, heading_known):
-    for i in range(NX * NX):
-        s[S_P + i] = 0.0
+def _init_covariance(st, p, heading_known):
+    for i in range(NX):
+        for j in range(NX):
+            st.P[i, j] = 0.0
     tv = p[P_INIT_TILT_STD] ** 2
-    s[_pidx(0, 0)] = tv
-    s[_pidx(1, 1)] = tv
+    st.P[0, 0] = tv
+    st.P[1, 1] = tv
     # Without a magnetometer the heading is zero by definition at start: no uncertainty about it.
-    s[_pidx(2, 2)] = p[P_INIT_HEADING_STD] ** 2 if heading_known else 1e-12
+    st.P[2, 2] = p[P_INIT_HEADING_STD] ** 2 if heading_known else 1e-12
     bv = p[P_BIAS_INIT] ** 2
     for k in range(3):
-        s[_pidx(X_B + k, X_B + k)] = bv
+        st.P[X_B + k, X_B + k] = bv
     vv = p[P_VEL_STD] ** 2
-    s[_pidx(X_V, X_V)] = vv
-    s[_pidx(X_V + 1, X_V + 1)] = vv
+    st.P[X_V, X_V] = vv
+    st.P[X_V + 1, X_V + 1] = vv
     av = p[P_ACC_BIAS_INIT] ** 2
     for k in range(3):
-        s[_pidx(X_BA + k, X_BA + k)] = av
+        st.P[X_BA + k, X_BA + k] = av
     pv = p[P_POS_STD] ** 2
-    s[_pidx(X_P, X_P)] = pv
-    s[_pidx(X_P + 1, X_P + 1)] = pv
+    st.P[X_P, X_P] = pv
+    st.P[X_P + 1, X_P + 1] = pv
 
 
 @kernel
@@ -258,22 +192,23 @@ def _heading_from_mag(q0, q1, q2, q3, mx, my, mz):
 
 
 @kernel
-def _reset_block(s):
-    s[S_BT] = 0.0
+def _reset_block(blk):
+    blk.time_s = 0.0
     for k in range(3):
-        s[S_A + k] = 0.0
-        s[S_A2 + k] = 0.0
-        s[S_GS + k] = 0.0
-        s[S_MS + k] = 0.0
-    for k in range(9):
-        s[S_SI + k] = 0.0
-    s[S_GN] = 0.0
-    s[S_GT] = 0.0
-    s[S_AN] = 0.0
-    s[S_ROT] = 0.0
-    s[S_ROT2] = 0.0
-    s[S_MN] = 0.0
-    s[S_QBEYOND] = 0.0
+        blk.int_rf[k] = 0.0
+        blk.int2_rf[k] = 0.0
+        blk.rest_gyr_sum[k] = 0.0
+        blk.mag_sum[k] = 0.0
+    for i in range(3):
+        for j in range(3):
+            blk.int_r[i, j] = 0.0
+    blk.rest_gyr_count = 0
+    blk.rest_gyr_s = 0.0
+    blk.acc_count = 0
+    blk.turned = 0.0
+    blk.turned_sq = 0.0
+    blk.mag_count = 0
+    blk.quiet_beyond_bound = False
 
 
 @kernel
@@ -295,40 +230,40 @@ def process_noise(p, T, rot, rot2):
 
 
 @kernel
-def _propagate(s, p, x, nx):
+def _propagate(st, blk, p, x, nx):
     """φ' = φ − S δb over the block; add process noise. (x is zero here.)"""
-    T = s[S_BT]
+    T = blk.time_s
     # rows φ: M = Φ P  (only rows 0..2 change): M_φ· = P_φ· − S P_b·
     for i in range(3):
-        si0 = s[S_SI + 3 * i]
-        si1 = s[S_SI + 3 * i + 1]
-        si2 = s[S_SI + 3 * i + 2]
+        si0 = blk.int_r[i, 0]
+        si1 = blk.int_r[i, 1]
+        si2 = blk.int_r[i, 2]
         for j in range(nx):
-            s[_pidx(i, j)] -= si0 * s[_pidx(3, j)] + si1 * s[_pidx(4, j)] + si2 * s[_pidx(5, j)]
+            st.P[i, j] -= si0 * st.P[3, j] + si1 * st.P[4, j] + si2 * st.P[5, j]
     # columns φ: P' = M Φ^T: M_·φ − M_·b S^T
     for j in range(3):
-        sj0 = s[S_SI + 3 * j]
-        sj1 = s[S_SI + 3 * j + 1]
-        sj2 = s[S_SI + 3 * j + 2]
+        sj0 = blk.int_r[j, 0]
+        sj1 = blk.int_r[j, 1]
+        sj2 = blk.int_r[j, 2]
         for i in range(nx):
-            s[_pidx(i, j)] -= s[_pidx(i, 3)] * sj0 + s[_pidx(i, 4)] * sj1 + s[_pidx(i, 5)] * sj2
+            st.P[i, j] -= st.P[i, 3] * sj0 + st.P[i, 4] * sj1 + st.P[i, 5] * sj2
     # scale/misalignment errors: attitude variance grows with the angle turned (rad² per rad)
     # and a scale error s makes a rate error s ω, coloured (correlation time τ_s): as white noise
     # of density 2 σ_s² τ_s |ω|², which matters at spin rates (0.3 % of 1300 °/s is 4 °/s)
-    qphi, qb, qv, qp, qa = process_noise(p, T, s[S_ROT], s[S_ROT2])
+    qphi, qb, qv, qp, qa = process_noise(p, T, blk.turned, blk.turned_sq)
     for k in range(3):
-        s[_pidx(k, k)] += qphi
-        s[_pidx(X_B + k, X_B + k)] += qb
-    s[_pidx(X_V, X_V)] += qv
-    s[_pidx(X_V + 1, X_V + 1)] += qv
-    s[_pidx(X_P, X_P)] += qp
-    s[_pidx(X_P + 1, X_P + 1)] += qp
+        st.P[k, k] += qphi
+        st.P[X_B + k, X_B + k] += qb
+    st.P[X_V, X_V] += qv
+    st.P[X_V + 1, X_V + 1] += qv
+    st.P[X_P, X_P] += qp
+    st.P[X_P + 1, X_P + 1] += qp
     for k in range(3):
-        s[_pidx(X_BA + k, X_BA + k)] += qa
+        st.P[X_BA + k, X_BA + k] += qa
 
 
 @kernel
-def _rows_transition(s, x, h, ra, rb, nx):
+def _rows_transition(st, x, h, ra, rb, nx):
     """Apply Φ = I + G to the error mean x and covariance, where G is nonzero only in rows ra, rb.
 
     h[:NX] holds row ra of G and h[NX:2*NX] row rb; neither may have entries in columns ra, rb
@@ -348,9 +283,9 @@ def _rows_transition(s, x, h, ra, rb, nx):
         if hk0 == 0.0 and hk1 == 0.0:
             continue
         for j in range(nx):
-            pk = s[_pidx(k, j)]
-            s[_pidx(ra, j)] += hk0 * pk
-            s[_pidx(rb, j)] += hk1 * pk
+            pk = st.P[k, j]
+            st.P[ra, j] += hk0 * pk
+            st.P[rb, j] += hk1 * pk
     # columns: P' = M Φ^T
     for i in range(nx):
         a0 = 0.0
@@ -359,15 +294,15 @@ def _rows_transition(s, x, h, ra, rb, nx):
             hk0 = h[k]
             hk1 = h[NX + k]
             if hk0 != 0.0 or hk1 != 0.0:
-                mk = s[_pidx(i, k)]
+                mk = st.P[i, k]
                 a0 += hk0 * mk
                 a1 += hk1 * mk
-        s[_pidx(i, ra)] += a0
-        s[_pidx(i, rb)] += a1
+        st.P[i, ra] += a0
+        st.P[i, rb] += a1
 
 
 @kernel
-def _horizontal_rows(s, h, off, ax, ay, az, cv, iv, ca, ci, kba):
+def _horizontal_rows(blk, h, off, ax, ay, az, cv, iv, ca, ci, kba):
     """Fill h[off:off+NX] and h[off+NX:off+2*NX] with the x and y rows of a horizontal kinematic
     quantity: −[A]x φ (A = the block's integrated world specific force), cv at column iv + axis,
     ca at column ci + axis, and kba × (∫R dt) rows on the accelerometer bias."""
@@ -385,21 +320,21 @@ def _horizontal_rows(s, h, off, ax, ay, az, cv, iv, ca, ci, kba):
         h[off + ci] = ca
         h[off + NX + ci + 1] = ca
     for k in range(3):
-        h[off + X_BA + k] = -kba * s[S_SI + k]
-        h[off + NX + X_BA + k] = -kba * s[S_SI + 3 + k]
+        h[off + X_BA + k] = -kba * blk.int_r[0, k]
+        h[off + NX + X_BA + k] = -kba * blk.int_r[1, k]
 
 
 @kernel
-def _prior_pair(s, p, x, h, y0, y1, r, nx, ks):
+def _prior_pair(st, blk, p, x, h, y0, y1, r, nx, factor):
     """The two horizontal components of a trajectory-prior pseudo-measurement 0 = h·x_true − w,
     var(w) = r each: rows in h[:NX] and h[2*NX:3*NX] (h[NX:2*NX] is scratch).
 
-    The variance is scaled by a factor in s[ks] estimated from the innovations (covariance
+    The variance is scaled by `factor` estimated from the innovations (covariance
     matching: the low-passed excess of e² over h P hᵀ, relative to r, floored at 1): a sensor that
     moves harder than the prior says widens its prior instead of reading the motion as tilt.
     Gated jointly (Mahalanobis², 2 dof); beyond the gate the noise is inflated (Huber-like) rather
     than the update dropped, so a long acceleration cannot run the kinematic states away.
-    Returns True if down-weighted.
+    Returns (True if down-weighted, the updated factor).
     """
     s00 = 0.0
     s01 = 0.0
@@ -415,7 +350,7 @@ def _prior_pair(s, p, x, h, y0, y1, r, nx, ks):
             hj0 = h[j]
             hj1 = h[2 * NX + j]
             if hj0 != 0.0 or hj1 != 0.0:
-                pij = s[_pidx(i, j)]
+                pij = st.P[i, j]
                 a0 += pij * hj0
                 a1 += pij * hj1
         s00 += hi0 * a0
@@ -430,38 +365,38 @@ def _prior_pair(s, p, x, h, y0, y1, r, nx, ks):
     e1 = y1 - hx1
     tau = p[P_ADAPT_TAU]
     if tau > 0.0 and r > 0.0:
-        beta = 1.0 - math.exp(-s[S_BT] / tau)
+        beta = 1.0 - math.exp(-blk.time_s / tau)
         excess = (0.5 * (e0 * e0 + e1 * e1 - s00 - s11)) / r
         # the estimate is kept within [0, max] so that one violent push cannot wind it up
         # for minutes after (it recovers within a few time constants)
-        s[ks] = min(max(s[ks] + beta * (excess - s[ks]), 0.0), p[P_ADAPT_MAX])
-        r *= max(s[ks], 1.0)
+        factor = min(max(factor + beta * (excess - factor), 0.0), p[P_ADAPT_MAX])
+        r *= max(factor, 1.0)
     s00 += r
     s11 += r
     det = s00 * s11 - s01 * s01
     if not det > 0.0:
-        return False
+        return False, factor
     d2 = (s11 * e0 * e0 - 2.0 * s01 * e0 * e1 + s00 * e1 * e1) / det
     gate = p[P_ACC_GATE]
     down = d2 > gate
     if down:
         r += (d2 / gate - 1.0) * 0.5 * (s00 + s11)
-    _update_1(s, x, h, y0, r, True, nx)
+    _update_1(st, x, h, y0, r, True, nx)
     for j in range(nx):
         h[j] = h[2 * NX + j]
-    _update_1(s, x, h, y1, r, True, nx)
-    return down
+    _update_1(st, x, h, y1, r, True, nx)
+    return down, factor
 
 
 @kernel
-def _mag_update(s, p, x, h, rest_gyr_norm, nx):
+def _mag_update(st, blk, p, x, h, rest_gyr_norm, nx):
     """Heading-only magnetometer update from the block mean world-frame field, with disturbance logic."""
-    T = s[S_BT]
-    s[S_MROTH] += s[S_ROT]
-    n = s[S_MN]
-    mx = s[S_MS] / n
-    my = s[S_MS + 1] / n
-    mz = s[S_MS + 2] / n
+    T = blk.time_s
+    st.mag_turned_since_update += blk.turned
+    n = blk.mag_count
+    mx = blk.mag_sum[0] / n
+    my = blk.mag_sum[1] / n
+    mz = blk.mag_sum[2] / n
     norm = math.sqrt(mx * mx + my * my + mz * mz)
     if not norm > 0.0:
         return 0
@@ -470,49 +405,51 @@ def _mag_update(s, p, x, h, rest_gyr_norm, nx):
     nth = p[P_MAG_NORM_TH]
     dth = p[P_MAG_DIP_TH]
     kref = 1.0 - math.exp(-T / p[P_MAG_REF_TAU])
-    if s[S_MREF_N] <= 0.0:  # first field seen: take it as the reference
-        s[S_MREF_N] = norm
-        s[S_MREF_D] = dip
-        s[S_MDIST] = 0.0
-        s[S_MUND_T] = p[P_MAG_MIN_UNDIST_T]
-    ok_now = (abs(norm - s[S_MREF_N]) < nth * s[S_MREF_N]) and (abs(dip - s[S_MREF_D]) < dth)
+    if st.mag_ref_norm <= 0.0:  # first field seen: take it as the reference
+        st.mag_ref_norm = norm
+        st.mag_ref_dip = dip
+        st.mag_disturbed = False
+        st.mag_undisturbed_s = p[P_MAG_MIN_UNDIST_T]
+    ok_now = (abs(norm - st.mag_ref_norm) < nth * st.mag_ref_norm) and (
+        abs(dip - st.mag_ref_dip) < dth
+    )
     if ok_now:
-        s[S_MUND_T] += T
-        if s[S_MUND_T] >= p[P_MAG_MIN_UNDIST_T]:
-            s[S_MDIST] = 0.0
-            s[S_MREF_N] += kref * (norm - s[S_MREF_N])
-            s[S_MREF_D] += kref * (dip - s[S_MREF_D])
+        st.mag_undisturbed_s += T
+        if st.mag_undisturbed_s >= p[P_MAG_MIN_UNDIST_T]:
+            st.mag_disturbed = False
+            st.mag_ref_norm += kref * (norm - st.mag_ref_norm)
+            st.mag_ref_dip += kref * (dip - st.mag_ref_dip)
     else:
-        s[S_MUND_T] = 0.0
-        s[S_MDIST] = 1.0
+        st.mag_undisturbed_s = 0.0
+        st.mag_disturbed = True
     # A new homogeneous field (moved to another room) is accepted once it has stayed consistent
     # while the sensor rotated: a disturbance fixed to the body would not survive rotation.
-    cn = s[S_MCAND_N]
-    if cn > 0.0 and abs(norm - cn) < nth * cn and abs(dip - s[S_MCAND_D]) < dth:
+    cn = st.mag_candidate_norm
+    if cn > 0.0 and abs(norm - cn) < nth * cn and abs(dip - st.mag_candidate_dip) < dth:
         if rest_gyr_norm >= p[P_MAG_NEW_MIN_GYR]:
-            s[S_MCAND_T] += T
-        s[S_MCAND_N] += kref * (norm - cn)
-        s[S_MCAND_D] += kref * (dip - s[S_MCAND_D])
-        if s[S_MDIST] > 0.0 and s[S_MCAND_T] >= p[P_MAG_NEW_T]:
-            s[S_MREF_N] = s[S_MCAND_N]
-            s[S_MREF_D] = s[S_MCAND_D]
-            s[S_MDIST] = 0.0
-            s[S_MUND_T] = p[P_MAG_MIN_UNDIST_T]
+            st.mag_candidate_s += T
+        st.mag_candidate_norm += kref * (norm - cn)
+        st.mag_candidate_dip += kref * (dip - st.mag_candidate_dip)
+        if st.mag_disturbed and st.mag_candidate_s >= p[P_MAG_NEW_T]:
+            st.mag_ref_norm = st.mag_candidate_norm
+            st.mag_ref_dip = st.mag_candidate_dip
+            st.mag_disturbed = False
+            st.mag_undisturbed_s = p[P_MAG_MIN_UNDIST_T]
     else:
-        s[S_MCAND_T] = 0.0
-        s[S_MCAND_N] = norm
-        s[S_MCAND_D] = dip
+        st.mag_candidate_s = 0.0
+        st.mag_candidate_norm = norm
+        st.mag_candidate_dip = dip
 
     corr = p[P_MAG_CORR_T]
     r = p[P_MAG_HEADING_STD] ** 2 * max(1.0, corr / T)
-    if s[S_MDIST] > 0.0:
+    if st.mag_disturbed:
         flags |= FLAG_MAG_DISTURBED
-        if s[S_MREJ_T] <= p[P_MAG_MAX_REJECT_T]:
-            s[S_MREJ_T] += T
+        if st.mag_rejected_s <= p[P_MAG_MAX_REJECT_T]:
+            st.mag_rejected_s += T
             return flags | FLAG_MAG_REJECTED
         r *= p[P_MAG_REJECT_FACTOR] ** 2
     else:
-        s[S_MREJ_T] = max(s[S_MREJ_T] - p[P_MAG_REJECT_FACTOR] * T, 0.0)
+        st.mag_rejected_s = max(st.mag_rejected_s - p[P_MAG_REJECT_FACTOR] * T, 0.0)
 
     y = math.atan2(mx, my)  # heading error φz that brings the field onto north
     # wrap the innovation around the current error mean
@@ -541,21 +478,23 @@ def _mag_update(s, p, x, h, rest_gyr_norm, nx):
     # accepted update, up to mag_gate_turn_fraction × the angle turned.
     sig2 = p[P_MAG_HEADING_STD] ** 2
     kl = 1.0 - math.exp(-T / corr)
-    s[S_MROT] += kl * (s[S_ROT] / T - s[S_MROT])
-    turn = p[P_MAG_GATE_TURN] * (s[S_MROT] * corr + s[S_MROTH])
-    dd = d - s[S_MDLP]
-    grown = max(s[_pidx(2, 2)] - s[S_MPHH], 0.0)
+    st.mag_rate_lp += kl * (blk.turned / T - st.mag_rate_lp)
+    turn = p[P_MAG_GATE_TURN] * (st.mag_rate_lp * corr + st.mag_turned_since_update)
+    dd = d - st.mag_innovation_lp
+    grown = max(st.P[2, 2] - st.mag_heading_var_after, 0.0)
     tol = 0.5 * sig2 + grown + turn * turn
-    if dd * dd > p[P_MAG_GATE] * tol and s[S_MGATE_T] < p[P_MAG_GATE_T]:
-        s[S_MGATE_T] += T
+    if dd * dd > p[P_MAG_GATE] * tol and st.mag_gated_s < p[P_MAG_GATE_T]:
+        st.mag_gated_s += T
         return flags | FLAG_MAG_REJECTED
-    if s[S_MGATE_T] >= p[P_MAG_GATE_T]:
-        s[S_MDLP] = d  # the hold ran out: take the present disagreement as the new baseline
-    s[S_MGATE_T] = 0.0
-    s[S_MDLP] += kl * (d - s[S_MDLP])
-    _update_1(s, x, h, y, r, False, nx)
-    s[S_MPHH] = s[_pidx(2, 2)]
-    s[S_MROTH] = 0.0
+    if st.mag_gated_s >= p[P_MAG_GATE_T]:
+        st.mag_innovation_lp = (
+            d  # the hold ran out: take the present disagreement as the new baseline
+        )
+    st.mag_gated_s = 0.0
+    st.mag_innovation_lp += kl * (d - st.mag_innovation_lp)
+    _update_1(st, x, h, y, r, False, nx)
+    st.mag_heading_var_after = st.P[2, 2]
+    st.mag_turned_since_update = 0.0
     return flags
 
 
@@ -565,16 +504,16 @@ def rec_size(nx):
 
 
 @kernel
-def _store_packed(s, rec, off, nx):
+def _store_packed(st, rec, off, nx):
     k = off
     for i in range(nx):
         for j in range(i, nx):
-            rec[k] = s[_pidx(i, j)]
+            rec[k] = st.P[i, j]
             k += 1
 
 
 @kernel
-def _rec_begin(s, rec, rec_n, i, nx):
+def _rec_begin(blk, rec, rec_n, i, nx):
     """Open record rec_n[0] for the block ending at sample i: its integrals and the propagated P."""
     r = rec_n[0]
     if r >= rec.shape[0]:
@@ -583,18 +522,19 @@ def _rec_begin(s, rec, rec_n, i, nx):
     row[R_IDX] = i
     row[R_BREAK] = 1.0 if rec_n[1] != 0 else 0.0
     rec_n[1] = 0
-    row[R_T] = s[S_BT]
-    for k in range(9):
-        row[R_SI + k] = s[S_SI + k]
+    row[R_T] = blk.time_s
+    for a in range(3):
+        for b in range(3):
+            row[R_SI + 3 * a + b] = blk.int_r[a, b]
     for k in range(3):
-        row[R_A + k] = s[S_A + k]
-        row[R_A2 + k] = s[S_A2 + k]
-    row[R_ROT] = s[S_ROT]
-    row[R_ROT2] = s[S_ROT2]
+        row[R_A + k] = blk.int_rf[k]
+        row[R_A2 + k] = blk.int2_rf[k]
+    row[R_ROT] = blk.turned
+    row[R_ROT2] = blk.turned_sq
 
 
 @kernel
-def _rec_end(s, rec, rec_n, x, nx):
+def _rec_end(st, rec, rec_n, x, nx):
     """Close the open record: the injected error and the covariance after the block."""
     r = rec_n[0]
     if r >= rec.shape[0]:
@@ -602,7 +542,7 @@ def _rec_end(s, rec, rec_n, x, nx):
     row = rec[r]
     for k in range(nx):
         row[R_DX + k] = x[k]
-    _store_packed(s, row, R_DX + nx, nx)
+    _store_packed(st, row, R_DX + nx, nx)
     rec_n[0] = r + 1
     if r + 1 < rec.shape[0]:
         rec[r + 1, R_GINFL] = 0.0
@@ -618,73 +558,79 @@ def nx_used(p):
 
 
 @kernel
-def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
+def _block_update(st, blk, cache, p, x, h, rec, rec_n, want_rec, i):
     """Propagate the covariance over the block that just ended at sample i, correct it with
     gravity, the block's kinematics, rest and the magnetometer, inject the error into the nominal
-    state and, if a quiet accelerometer says the tilt is far off, re-level. Sets S_FLAGS."""
-    T = s[S_BT]
+    state and, if a quiet accelerometer says the tilt is far off, re-level. Sets st.last_flags."""
+    T = blk.time_s
     if not T > 0.0:
-        _reset_block(s)
+        _reset_block(blk)
         return
     nx = nx_used(p)
     for k in range(NX):
         x[k] = 0.0
-    _propagate(s, p, x, nx)
+    _propagate(st, blk, p, x, nx)
     if want_rec:
-        _rec_begin(s, rec, rec_n, i, nx)
+        _rec_begin(blk, rec, rec_n, i, nx)
     flags = 0
-    if s[S_AN] > 0.0:
-        flags |= _gravity_update(s, p, x, h, T, nx)
-    _advance_kinematics(s, x, h, T, nx)
-    if s[S_REST] > 0.0 and s[S_GN] > 0.0:
-        _rest_update(s, p, x, h, nx)
-    if s[S_MN] > 0.0:
-        g0 = s[S_GLP]
-        g1 = s[S_GLP + 1]
-        g2 = s[S_GLP + 2]
-        flags |= _mag_update(s, p, x, h, math.sqrt(g0 * g0 + g1 * g1 + g2 * g2), nx)
-    flags |= _inject(s, p, x, T)
-    _condition_covariance(s, p, nx)
-    _store_std(s, p)
+    if blk.acc_count > 0:
+        flags |= _gravity_update(st, blk, p, x, h, T, nx)
+    _advance_kinematics(st, blk, x, h, T, nx)
+    if st.at_rest and blk.rest_gyr_count > 0:
+        _rest_update(st, blk, p, x, h, nx)
+    if blk.mag_count > 0:
+        g0 = st.rest_gyr_lowpass[0]
+        g1 = st.rest_gyr_lowpass[1]
+        g2 = st.rest_gyr_lowpass[2]
+        flags |= _mag_update(st, blk, p, x, h, math.sqrt(g0 * g0 + g1 * g1 + g2 * g2), nx)
+    flags |= _inject(st, blk, p, x, T)
+    _condition_covariance(st, p, nx)
+    _store_std(st, p)
     if want_rec:
-        _rec_end(s, rec, rec_n, x, nx)
-    if _relevel(s, p, T, nx):
+        _rec_end(st, rec, rec_n, x, nx)
+    if _relevel(st, cache, p, T, nx):
         flags |= FLAG_RELEVELED
-        _store_std(s, p)
+        _store_std(st, p)
         rec_n[1] = 1  # the nominal tilt jumped: the smoother does not smooth across it
-    s[S_FLAGS] = flags
-    _reset_block(s)
+    st.last_flags = flags
+    _reset_block(blk)
 
 
 @kernel
-def _gravity_update(s, p, x, h, T, nx):
+def _gravity_update(st, blk, p, x, h, T, nx):
     """The gravity information: the velocity and position priors as pseudo-measurements of the
     block's integrated specific force. Returns FLAG_ACC_REJECTED if either was down-weighted."""
     flags = 0
-    ax = s[S_A]
-    ay = s[S_A + 1]
-    az = s[S_A + 2]
-    T2 = s[S_A2]
-    T2y = s[S_A2 + 1]
-    T2z = s[S_A2 + 2]
+    ax = blk.int_rf[0]
+    ay = blk.int_rf[1]
+    az = blk.int_rf[2]
+    T2 = blk.int2_rf[0]
+    T2y = blk.int2_rf[1]
+    T2z = blk.int2_rf[2]
     # --- velocity prior: 0 = (1 − e) v + Δv_true − w, Δv_true = A − [A]x φ − (∫R dt) δba
     e = math.exp(-T / p[P_VEL_TAU])
     r = p[P_VEL_STD] ** 2 * (1.0 - e * e) + p[P_ACC_NOISE] ** 2 * T
-    _horizontal_rows(s, h, 2 * NX, ax, ay, az, 0.0, 0, 1.0 - e, X_V, 1.0)
+    _horizontal_rows(blk, h, 2 * NX, ax, ay, az, 0.0, 0, 1.0 - e, X_V, 1.0)
     _rows_to_front(h, nx)
-    y0 = -((1.0 - e) * s[S_V] + ax)
-    y1 = -((1.0 - e) * s[S_V + 1] + ay)
-    if _prior_pair(s, p, x, h, y0, y1, r, nx, S_KV):
+    y0 = -((1.0 - e) * st.velocity[0] + ax)
+    y1 = -((1.0 - e) * st.velocity[1] + ay)
+    down, st.velocity_prior_factor = _prior_pair(
+        st, blk, p, x, h, y0, y1, r, nx, st.velocity_prior_factor
+    )
+    if down:
         flags |= FLAG_ACC_REJECTED
     # --- position prior: 0 = (1 − e_p) p + v T + Δp_true − w_p,
     # Δp_true = A2 − [A2]x φ − (∬R dt²) δba, with ∬R dt² ≈ (∫R dt) T/2
     ep = math.exp(-T / p[P_POS_TAU])
     rp = p[P_POS_STD] ** 2 * (1.0 - ep * ep) + p[P_ACC_NOISE] ** 2 * T * T * T / 3.0
-    _horizontal_rows(s, h, 2 * NX, T2, T2y, T2z, T, X_V, 1.0 - ep, X_P, 0.5 * T)
+    _horizontal_rows(blk, h, 2 * NX, T2, T2y, T2z, T, X_V, 1.0 - ep, X_P, 0.5 * T)
     _rows_to_front(h, nx)
-    y0 = -((1.0 - ep) * s[S_PP] + s[S_V] * T + T2)
-    y1 = -((1.0 - ep) * s[S_PP + 1] + s[S_V + 1] * T + T2y)
-    if _prior_pair(s, p, x, h, y0, y1, rp, nx, S_KP):
+    y0 = -((1.0 - ep) * st.position[0] + st.velocity[0] * T + T2)
+    y1 = -((1.0 - ep) * st.position[1] + st.velocity[1] * T + T2y)
+    down, st.position_prior_factor = _prior_pair(
+        st, blk, p, x, h, y0, y1, rp, nx, st.position_prior_factor
+    )
+    if down:
         flags |= FLAG_ACC_REJECTED
     return flags
 
@@ -698,114 +644,114 @@ def _rows_to_front(h, nx):
 
 
 @kernel
-def _advance_kinematics(s, x, h, T, nx):
+def _advance_kinematics(st, blk, x, h, T, nx):
     """Position then velocity over the block (position uses the start velocity), with their
     transitions on the error mean and covariance."""
-    ax = s[S_A]
-    ay = s[S_A + 1]
-    az = s[S_A + 2]
-    T2 = s[S_A2]
-    T2y = s[S_A2 + 1]
-    T2z = s[S_A2 + 2]
-    s[S_PP] += s[S_V] * T + T2
-    s[S_PP + 1] += s[S_V + 1] * T + T2y
-    _horizontal_rows(s, h, 0, T2, T2y, T2z, T, X_V, 0.0, 0, 0.5 * T)
-    _rows_transition(s, x, h, X_P, X_P + 1, nx)
-    s[S_V] += ax
-    s[S_V + 1] += ay
-    _horizontal_rows(s, h, 0, ax, ay, az, 0.0, 0, 0.0, 0, 1.0)
-    _rows_transition(s, x, h, X_V, X_V + 1, nx)
+    ax = blk.int_rf[0]
+    ay = blk.int_rf[1]
+    az = blk.int_rf[2]
+    T2 = blk.int2_rf[0]
+    T2y = blk.int2_rf[1]
+    T2z = blk.int2_rf[2]
+    st.position[0] += st.velocity[0] * T + T2
+    st.position[1] += st.velocity[1] * T + T2y
+    _horizontal_rows(blk, h, 0, T2, T2y, T2z, T, X_V, 0.0, 0, 0.5 * T)
+    _rows_transition(st, x, h, X_P, X_P + 1, nx)
+    st.velocity[0] += ax
+    st.velocity[1] += ay
+    _horizontal_rows(blk, h, 0, ax, ay, az, 0.0, 0, 0.0, 0, 1.0)
+    _rows_transition(st, x, h, X_V, X_V + 1, nx)
 
 
 @kernel
-def _rest_update(s, p, x, h, nx):
+def _rest_update(st, blk, p, x, h, nx):
     """At rest: the block's mean gyro reading is the bias, and the velocity is zero."""
-    gt = s[S_GT]
-    gn = s[S_GN]
+    gt = blk.rest_gyr_s
+    gn = blk.rest_gyr_count
     # the block mean's variance per axis: from the noise density, or from the measured
-    # per-sample noise (S_GN2 sums three axes) if that is larger
-    rb = max(p[P_GYR_NOISE] ** 2 / gt, s[S_GN2] / (3.0 * gn), p[P_REST_BIAS_FLOOR] ** 2)
+    # per-sample noise (gyr_noise_var sums three axes) if that is larger
+    rb = max(p[P_GYR_NOISE] ** 2 / gt, st.gyr_noise_var / (3.0 * gn), p[P_REST_BIAS_FLOOR] ** 2)
     for k in range(3):
         for j in range(nx):
             h[j] = 0.0
         h[X_B + k] = 1.0
-        _update_1(s, x, h, s[S_GS + k] / gn - s[S_B + k], rb, True, nx)
+        _update_1(st, x, h, blk.rest_gyr_sum[k] / gn - st.gyro_bias[k], rb, True, nx)
     rz = p[P_ZUPT_STD] ** 2
     for k in range(2):
         for j in range(nx):
             h[j] = 0.0
         h[X_V + k] = 1.0
-        _update_1(s, x, h, -s[S_V + k], rz, True, nx)
+        _update_1(st, x, h, -st.velocity[k], rz, True, nx)
 
 
 @kernel
-def _inject(s, p, x, T):
+def _inject(st, blk, p, x, T):
     """Move the error mean x into the nominal state (the bias within its bound). Returns
     FLAG_BIAS_AT_BOUND if the bias is held at the bound (or quiet but turning beyond it)."""
     dq = qexp(x[0], x[1], x[2])
-    q = qmul(dq[0], dq[1], dq[2], dq[3], s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    q = qmul(dq[0], dq[1], dq[2], dq[3], st.quat[0], st.quat[1], st.quat[2], st.quat[3])
     q = qnormalize(q[0], q[1], q[2], q[3])
-    s[S_Q] = q[0]
-    s[S_Q + 1] = q[1]
-    s[S_Q + 2] = q[2]
-    s[S_Q + 3] = q[3]
+    st.quat[0] = q[0]
+    st.quat[1] = q[1]
+    st.quat[2] = q[2]
+    st.quat[3] = q[3]
     bmax = p[P_BIAS_MAX]
     at_bound = False
     for k in range(3):
-        b_new = max(-bmax, min(bmax, s[S_B + k] + x[X_B + k]))
-        x[X_B + k] = b_new - s[S_B + k]
-        s[S_B + k] = b_new
+        b_new = max(-bmax, min(bmax, st.gyro_bias[k] + x[X_B + k]))
+        x[X_B + k] = b_new - st.gyro_bias[k]
+        st.gyro_bias[k] = b_new
         at_bound |= abs(b_new) >= bmax
     # quiet, but turning steadily faster than the bound: a bias beyond the bound (or a steady
     # rotation the gyro alone cannot tell from one); not estimated, but not silent either
-    at_bound |= s[S_QBEYOND] > 0.0
-    s[S_V] += x[X_V]
-    s[S_V + 1] += x[X_V + 1]
-    s[S_PP] += x[X_P]
-    s[S_PP + 1] += x[X_P + 1]
+    at_bound |= blk.quiet_beyond_bound
+    st.velocity[0] += x[X_V]
+    st.velocity[1] += x[X_V + 1]
+    st.position[0] += x[X_P]
+    st.position[1] += x[X_P + 1]
     for k in range(3):
-        s[S_BA + k] += x[X_BA + k]
+        st.acc_bias[k] += x[X_BA + k]
     if at_bound:
         # a bias held at its bound is wrong by the excess: counted and flagged, never silent
-        s[S_BCLIP_T] += T
+        st.bias_at_bound_s += T
         return FLAG_BIAS_AT_BOUND
     return 0
 
 
 @kernel
-def _condition_covariance(s, p, nx):
+def _condition_covariance(st, p, nx):
     """Keep P symmetric and the unobservable heading (6D) within heading_var_max_rad2."""
     for i in range(nx):
         for j in range(i + 1, nx):
-            a = 0.5 * (s[_pidx(i, j)] + s[_pidx(j, i)])
-            s[_pidx(i, j)] = a
-            s[_pidx(j, i)] = a
-    hv = s[_pidx(2, 2)]
+            a = 0.5 * (st.P[i, j] + st.P[j, i])
+            st.P[i, j] = a
+            st.P[j, i] = a
+    hv = st.P[2, 2]
     hmax = p[P_HEADING_VAR_MAX]
     if hv > hmax:
         f = math.sqrt(hmax / hv)
         for j in range(nx):
-            s[_pidx(2, j)] *= f
-            s[_pidx(j, 2)] *= f
+            st.P[2, j] *= f
+            st.P[j, 2] *= f
 
 
 @kernel
-def _restart_horizontal(s, p):
+def _restart_horizontal(st, p):
     """Forget the horizontal velocity and position (after a gap, or a re-levelling: they were
     integrated without, or with the wrong, attitude): zero, uncorrelated, at their priors."""
     for k in (X_V, X_V + 1, X_P, X_P + 1):
         for j in range(NX):
-            s[_pidx(k, j)] = 0.0
-            s[_pidx(j, k)] = 0.0
+            st.P[k, j] = 0.0
+            st.P[j, k] = 0.0
     for k in range(2):
-        s[_pidx(X_V + k, X_V + k)] = p[P_VEL_STD] ** 2
-        s[_pidx(X_P + k, X_P + k)] = p[P_POS_STD] ** 2
-        s[S_V + k] = 0.0
-        s[S_PP + k] = 0.0
+        st.P[X_V + k, X_V + k] = p[P_VEL_STD] ** 2
+        st.P[X_P + k, X_P + k] = p[P_POS_STD] ** 2
+        st.velocity[k] = 0.0
+        st.position[k] = 0.0
 
 
 @kernel
-def _relevel(s, p, T, nx):
+def _relevel(st, cache, p, T, nx):
     """Recovery from a large error: reset the tilt to a quiet accelerometer's vertical.
 
     T: the block's duration, s. The gravity information reaches the tilt through linearised velocity/position priors, whose
@@ -819,47 +765,47 @@ def _relevel(s, p, T, nx):
     prior, and the velocity/position states (integrated with the wrong tilt) restarted.
     Returns True if it re-levelled.
     """
-    if s[S_REST_T] <= 0.0:
+    if st.rest_quiet_s <= 0.0:
         # not quiet (below the rest thresholds); full rest (rest_min_time_s) is not waited for
-        s[S_RELEVEL_T] = 0.0
+        st.relevel_disagree_s = 0.0
         return False
-    a0 = s[S_ALP] - s[S_BA]
-    a1 = s[S_ALP + 1] - s[S_BA + 1]
-    a2 = s[S_ALP + 2] - s[S_BA + 2]
+    a0 = st.rest_acc_lowpass[0] - st.acc_bias[0]
+    a1 = st.rest_acc_lowpass[1] - st.acc_bias[1]
+    a2 = st.rest_acc_lowpass[2] - st.acc_bias[2]
     na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     if not na > 0.0:
         return False
-    r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
     v0 = (r[0] * a0 + r[1] * a1 + r[2] * a2) / na
     v1 = (r[3] * a0 + r[4] * a1 + r[5] * a2) / na
     v2 = (r[6] * a0 + r[7] * a1 + r[8] * a2) / na
     ang = math.acos(max(-1.0, min(1.0, v2)))
     # per-axis variance of the tilt: the filter's, plus the low-passed accelerometer's noise
-    var = 0.5 * (s[_pidx(0, 0)] + s[_pidx(1, 1)])
-    al = s[S_ALPHA]
-    var += max(p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]), s[S_AN2] / 3.0 * al / (2.0 - al)) / (
-        na * na
-    )
+    var = 0.5 * (st.P[0, 0] + st.P[1, 1])
+    al = cache.rest_alpha
+    var += max(
+        p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]), st.acc_noise_var / 3.0 * al / (2.0 - al)
+    ) / (na * na)
     # a turning sensor's low-pass lags its vertical by about rate × τ: a disagreement that
     # lag could explain is no evidence (the rate less the bias estimate, which may be off by
     # up to the bound before the first rest: a large error still counts)
-    w0 = s[S_GLP] - s[S_B]
-    w1 = s[S_GLP + 1] - s[S_B + 1]
-    w2 = s[S_GLP + 2] - s[S_B + 2]
+    w0 = st.rest_gyr_lowpass[0] - st.gyro_bias[0]
+    w1 = st.rest_gyr_lowpass[1] - st.gyro_bias[1]
+    w2 = st.rest_gyr_lowpass[2] - st.gyro_bias[2]
     lag = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) * p[P_REST_TAU]
     if ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var and lag < 0.5 * ang:
-        s[S_RELEVEL_T] += T
+        st.relevel_disagree_s += T
     else:
-        s[S_RELEVEL_T] = 0.0
+        st.relevel_disagree_s = 0.0
     # quiet long enough for the low-pass to have settled, and disagreeing as long
-    if s[S_RELEVEL_T] < p[P_RELEVEL_T] or s[S_REST_T] < p[P_RELEVEL_T]:
+    if st.relevel_disagree_s < p[P_RELEVEL_T] or st.rest_quiet_s < p[P_RELEVEL_T]:
         return False
-    _level_onto(s, p, v0, v1, ang)
+    _level_onto(st, p, v0, v1, ang)
     return True
 
 
 @kernel
-def _level_onto(s, p, v0, v1, ang):
+def _level_onto(st, p, v0, v1, ang):
     """Rotate the attitude by ang about the horizontal axis that takes the measured up
     (v0, v1, cos ang) onto +z, re-open the attitude covariance and restart the horizontal states."""
     # axis v × e_z = (v1, −v0, 0), horizontal
@@ -870,42 +816,44 @@ def _level_onto(s, p, v0, v1, ang):
         ux = v1 / hn
         uy = -v0 / hn
     sh = math.sin(0.5 * ang)
-    q = qmul(math.cos(0.5 * ang), ux * sh, uy * sh, 0.0, s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    q = qmul(
+        math.cos(0.5 * ang), ux * sh, uy * sh, 0.0, st.quat[0], st.quat[1], st.quat[2], st.quat[3]
+    )
     q = qnormalize(q[0], q[1], q[2], q[3])
     for k in range(4):
-        s[S_Q + k] = q[k]
-    hv = s[_pidx(2, 2)]
+        st.quat[k] = q[k]
+    hv = st.P[2, 2]
     for k in range(3):
         for j in range(NX):
-            s[_pidx(k, j)] = 0.0
-            s[_pidx(j, k)] = 0.0
-    _restart_horizontal(s, p)
+            st.P[k, j] = 0.0
+            st.P[j, k] = 0.0
+    _restart_horizontal(st, p)
     tv = p[P_INIT_TILT_STD] ** 2
-    s[_pidx(0, 0)] = tv
-    s[_pidx(1, 1)] = tv
+    st.P[0, 0] = tv
+    st.P[1, 1] = tv
     # the heading was integrated through the wrong attitude too
-    s[_pidx(2, 2)] = min(max(hv, p[P_INIT_HEADING_STD] ** 2), p[P_HEADING_VAR_MAX])
-    s[S_KV] = 0.0
-    s[S_KP] = 0.0
-    s[S_RELEVEL_T] = 0.0
-    s[S_NRELEVEL] += 1.0
+    st.P[2, 2] = min(max(hv, p[P_INIT_HEADING_STD] ** 2), p[P_HEADING_VAR_MAX])
+    st.velocity_prior_factor = 0.0
+    st.position_prior_factor = 0.0
+    st.relevel_disagree_s = 0.0
+    st.relevels += 1
 
 
 @kernel
-def _store_std(s, p):
+def _store_std(st, p):
     """1σ of the local error δθ = R^T φ: sqrt(diag(R^T (P_φφ + C) R)), C = the unmodelled
     accelerometer bias's tilt variance on world x, y (`tilt_consider_var`) and, once the heading
     came from the magnetometer, its constant heading error on world z."""
-    r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
     c = tilt_consider_var(p)
-    ch = heading_consider_var(p) * s[S_HINIT]
+    ch = heading_consider_var(p) * st.heading_from_mag
     for i in range(3):
         acc = c * (r[i] * r[i] + r[3 + i] * r[3 + i]) + ch * r[6 + i] * r[6 + i]
         for j in range(3):
             rji = r[3 * j + i]
             for k in range(3):
-                acc += rji * r[3 * k + i] * s[_pidx(j, k)]
-        s[S_STD + i] = math.sqrt(max(acc, 0.0))
+                acc += rji * r[3 * k + i] * st.P[j, k]
+        st.attitude_std[i] = math.sqrt(max(acc, 0.0))
 
 
 @kernel
@@ -920,33 +868,33 @@ def tilt_consider_var(p):
 @kernel
 def heading_consider_var(p):
     """rad² on world z: the magnetometer's constant heading error (residual iron), reported in the
-    1σ but not in P, once the heading came from the magnetometer (S_HINIT)."""
+    1σ but not in P, once the heading came from the magnetometer (st.heading_from_mag)."""
     return p[P_MAG_HEADING_UNMODELLED] ** 2
 
 
 @njit(cache=True, inline="always")
-def _write_cov(out_cov, i, s, cv, ch):
+def _write_cov(out_cov, i, st, cv, ch):
     """out_cov[i] = the attitude error's covariance about the world's x, y, z (ENU) axes, rad²,
     packed (xx, yy, zz, xy, xz, yz): P_φφ (φ is world-aligned: q_true = Exp(φ) ⊗ q, so this is
     R Σ_δθ Rᵀ of the local error) plus the unmodelled accelerometer bias's tilt variance cv on x, y
-    and, once the heading came from the magnetometer (S_HINIT = 1), its constant error ch on z."""
-    out_cov[i, 0] = s[_pidx(0, 0)] + cv
-    out_cov[i, 1] = s[_pidx(1, 1)] + cv
-    out_cov[i, 2] = s[_pidx(2, 2)] + ch * s[S_HINIT]
-    out_cov[i, 3] = s[_pidx(0, 1)]
-    out_cov[i, 4] = s[_pidx(0, 2)]
-    out_cov[i, 5] = s[_pidx(1, 2)]
+    and, once the heading came from the magnetometer (st.heading_from_mag), its constant error ch on z."""
+    out_cov[i, 0] = st.P[0, 0] + cv
+    out_cov[i, 1] = st.P[1, 1] + cv
+    out_cov[i, 2] = st.P[2, 2] + ch * st.heading_from_mag
+    out_cov[i, 3] = st.P[0, 1]
+    out_cov[i, 4] = st.P[0, 2]
+    out_cov[i, 5] = st.P[1, 2]
 
 
 @njit(cache=True, inline="always")
-def _write_q(out_q, i, q0, q1, q2, q3, s, lead):
+def _write_q(out_q, i, q0, q1, q2, q3, st, lead):
     """out_q[i] = q, predicted `lead` s past the timestamp with the last valid gyro sample less
     the bias (a sensor delay's compensation; the state itself is not moved)."""
     if lead != 0.0:
         e0, e1, e2, e3, _ = qexp(
-            (s[S_GOOD] - s[S_B]) * lead,
-            (s[S_GOOD + 1] - s[S_B + 1]) * lead,
-            (s[S_GOOD + 2] - s[S_B + 2]) * lead,
+            (st.last_good_gyr[0] - st.gyro_bias[0]) * lead,
+            (st.last_good_gyr[1] - st.gyro_bias[1]) * lead,
+            (st.last_good_gyr[2] - st.gyro_bias[2]) * lead,
         )
         q0, q1, q2, q3 = qmul(q0, q1, q2, q3, e0, e1, e2, e3)
     out_q[i, 0] = q0
@@ -959,18 +907,23 @@ def _write_q(out_q, i, q0, q1, q2, q3, s, lead):
 
 
 @kernel
-def run(p, s, x, h, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
-    """Process one chunk of samples, carrying the filter state in s (NSTATE) in place.
+def run(p, f, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
+    """Process one chunk of samples, carrying the filter in f (a 1-element array of
+    `_layout.FILTER_DTYPE`: its state, block sums, cache and scratch) in place.
 
     t (N,) s; gyr (N,3) rad/s; acc (N,3) m/s²; mag (N,3) any unit (ignored unless has_mag);
     out: the output arrays (quat (N,4), gyro bias (N,3) rad/s, 1σ (N,3) rad, world covariance
     (N,6) rad² (`_write_cov`), rest (N,) bool, flags (N,) uint8);
-    x: scratch of length NX (error mean); h: scratch of length 4*NX.
     If want_rec (the smoother), one record per block goes to rec (rows of rec_size(nx)); rec_n
     (int64, 3) holds the number written, a pending chain cut, and the first sample whose heading
     came from the magnetometer (min with what it holds). The causal path passes a dummy.
     """
     out_q, out_b, out_std, out_cov, out_rest, out_flags = out
+    st = f[0].state  # records: references into f, so writes land there
+    blk = f[0].block
+    cache = f[0].cache
+    x = f[0].work.x
+    h = f[0].work.h
     n = t.shape[0]
     grange = p[P_GYR_RANGE]
     arange = p[P_ACC_RANGE]
@@ -983,10 +936,10 @@ def run(p, s, x, h, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
     lead = p[P_PREDICT_AHEAD]
     cv = tilt_consider_var(p)
     ch = heading_consider_var(p)
-    q0 = s[S_Q]
-    q1 = s[S_Q + 1]
-    q2 = s[S_Q + 2]
-    q3 = s[S_Q + 3]
+    q0 = st.quat[0]
+    q1 = st.quat[1]
+    q2 = st.quat[2]
+    q3 = st.quat[3]
     r = qrotmat(q0, q1, q2, q3)
     for i in range(n):
         ti = t[i]
@@ -1030,21 +983,21 @@ def run(p, s, x, h, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
                 and (mx != 0.0 or my != 0.0 or mz != 0.0)
             )
             if not m_ok:
-                s[S_NSKIP_M] += 1.0
+                st.skipped_mag += 1
                 flags |= FLAG_SKIPPED
         if g_ok:
             # the output prediction's rate: held over skipped samples
-            s[S_GOOD] = gx
-            s[S_GOOD + 1] = gy
-            s[S_GOOD + 2] = gz
+            st.last_good_gyr[0] = gx
+            st.last_good_gyr[1] = gy
+            st.last_good_gyr[2] = gz
         else:
-            s[S_NSKIP_G] += 1.0
+            st.skipped_gyr += 1
             flags |= FLAG_SKIPPED
         if not a_ok:
-            s[S_NSKIP_A] += 1.0
+            st.skipped_acc += 1
             flags |= FLAG_SKIPPED
 
-        if s[S_INIT] == 0.0:
+        if not st.initialised:
             if a_ok:
                 qq = tilt_quat(fx, fy, fz)
                 heading = False
@@ -1052,38 +1005,38 @@ def run(p, s, x, h, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
                     qq = _heading_from_mag(qq[0], qq[1], qq[2], qq[3], mx, my, mz)
                     heading = True
                 q0, q1, q2, q3 = qnormalize(qq[0], qq[1], qq[2], qq[3])
-                s[S_INIT] = 1.0
-                s[S_HINIT] = 1.0 if heading else 0.0
+                st.initialised = True
+                st.heading_from_mag = heading
                 if heading:
                     rec_n[2] = min(rec_n[2], i)
-                s[S_T] = ti
-                _init_covariance(s, p, heading)
-                _reset_block(s)
-                s[S_V] = 0.0
-                s[S_V + 1] = 0.0
-                s[S_PP] = 0.0
-                s[S_PP + 1] = 0.0
-                s[S_Q] = q0
-                s[S_Q + 1] = q1
-                s[S_Q + 2] = q2
-                s[S_Q + 3] = q3
-                _store_std(s, p)
+                st.time = ti
+                _init_covariance(st, p, heading)
+                _reset_block(blk)
+                st.velocity[0] = 0.0
+                st.velocity[1] = 0.0
+                st.position[0] = 0.0
+                st.position[1] = 0.0
+                st.quat[0] = q0
+                st.quat[1] = q1
+                st.quat[2] = q2
+                st.quat[3] = q3
+                _store_std(st, p)
                 r = qrotmat(q0, q1, q2, q3)
-                s[S_AW] = r[0] * fx + r[1] * fy + r[2] * fz
-                s[S_AW + 1] = r[3] * fx + r[4] * fy + r[5] * fz
-                s[S_AW + 2] = r[6] * fx + r[7] * fy + r[8] * fz
+                st.world_force[0] = r[0] * fx + r[1] * fy + r[2] * fz
+                st.world_force[1] = r[3] * fx + r[4] * fy + r[5] * fz
+                st.world_force[2] = r[6] * fx + r[7] * fy + r[8] * fz
                 for k in range(3):
-                    out_b[i, k] = s[S_B + k]
-                    out_std[i, k] = s[S_STD + k]
-                _write_cov(out_cov, i, s, cv, ch)
-                _write_q(out_q, i, q0, q1, q2, q3, s, lead)
+                    out_b[i, k] = st.gyro_bias[k]
+                    out_std[i, k] = st.attitude_std[k]
+                _write_cov(out_cov, i, st, cv, ch)
+                _write_q(out_q, i, q0, q1, q2, q3, st, lead)
                 if want_rec:
-                    _rec_start(s, p, rec, rec_n, i)
+                    _rec_start(st, p, rec, rec_n, i)
             else:
                 for k in range(4):
                     out_q[i, k] = np.nan
                 for k in range(3):
-                    out_b[i, k] = s[S_B + k]
+                    out_b[i, k] = st.gyro_bias[k]
                     out_std[i, k] = np.nan
                 for k in range(6):
                     out_cov[i, k] = np.nan
@@ -1091,25 +1044,25 @@ def run(p, s, x, h, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
             out_flags[i] = flags
             continue
 
-        if has_mag and m_ok and s[S_HINIT] == 0.0:
-            q0, q1, q2, q3 = _heading_start(s, p, q0, q1, q2, q3, mx, my, mz, i, rec_n)
+        if has_mag and m_ok and not st.heading_from_mag:
+            q0, q1, q2, q3 = _heading_start(st, p, q0, q1, q2, q3, mx, my, mz, i, rec_n)
             r = qrotmat(q0, q1, q2, q3)
 
-        dt = ti - s[S_T]
-        s[S_T] = ti
+        dt = ti - st.time
+        st.time = ti
         if not dt > 0.0:
             dt = 0.0
         if dt > max_gap:
-            _gap(s, p, dt, rec_n)
+            _gap(st, p, dt, rec_n)
             flags |= FLAG_GAP
             dt_int = 0.0
         else:
             dt_int = dt
         if dt_int > 0.0:
             if g_ok:
-                wx = gx - s[S_B]
-                wy = gy - s[S_B + 1]
-                wz = gz - s[S_B + 2]
+                wx = gx - st.gyro_bias[0]
+                wy = gy - st.gyro_bias[1]
+                wz = gz - st.gyro_bias[2]
                 rx = wx * dt_int
                 ry = wy * dt_int
                 rz = wz * dt_int
@@ -1125,166 +1078,175 @@ def run(p, s, x, h, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
                     r2 = r[3 * row + 2]
                     # row of R [r]x is (row × r); row of R r r^T is (row·r) r^T
                     dot = r0 * rx + r1 * ry + r2 * rz
-                    s[S_SI + 3 * row] += c0 * r0 + ca * (r1 * rz - r2 * ry) + cb * dot * rx
-                    s[S_SI + 3 * row + 1] += c0 * r1 + ca * (r2 * rx - r0 * rz) + cb * dot * ry
-                    s[S_SI + 3 * row + 2] += c0 * r2 + ca * (r0 * ry - r1 * rx) + cb * dot * rz
+                    blk.int_r[row, 0] += c0 * r0 + ca * (r1 * rz - r2 * ry) + cb * dot * rx
+                    blk.int_r[row, 1] += c0 * r1 + ca * (r2 * rx - r0 * rz) + cb * dot * ry
+                    blk.int_r[row, 2] += c0 * r2 + ca * (r0 * ry - r1 * rx) + cb * dot * rz
                 q0, q1, q2, q3 = qmul(q0, q1, q2, q3, dq0, dq1, dq2, dq3)
                 q0, q1, q2, q3 = qrenorm(q0, q1, q2, q3)
-                s[S_ROT] += th
-                s[S_ROT2] += (wx * wx + wy * wy + wz * wz) * dt_int
+                blk.turned += th
+                blk.turned_sq += (wx * wx + wy * wy + wz * wz) * dt_int
                 r = qrotmat(q0, q1, q2, q3)
             else:
                 # unknown rotation over this step: treat it like a short gap (orientation held)
                 gv = (p[P_GAP_RATE_STD] * dt_int) ** 2
                 for k in range(3):
-                    s[_pidx(k, k)] += gv
+                    st.P[k, k] += gv
                 if want_rec and rec_n[0] < rec.shape[0]:
                     rec[rec_n[0], R_GINFL] += gv
-                for k in range(9):
-                    s[S_SI + k] += r[k] * dt_int
-            s[S_BT] += dt_int
+                for a in range(3):
+                    for b in range(3):
+                        blk.int_r[a, b] += r[3 * a + b] * dt_int
+            blk.time_s += dt_int
             if a_ok:
-                cx = fx - s[S_BA]
-                cy = fy - s[S_BA + 1]
-                cz = fz - s[S_BA + 2]
+                cx = fx - st.acc_bias[0]
+                cy = fy - st.acc_bias[1]
+                cz = fz - st.acc_bias[2]
                 aw0 = r[0] * cx + r[1] * cy + r[2] * cz
                 aw1 = r[3] * cx + r[4] * cy + r[5] * cz
                 aw2 = r[6] * cx + r[7] * cy + r[8] * cz
-                s[S_AW] = aw0
-                s[S_AW + 1] = aw1
-                s[S_AW + 2] = aw2
-                s[S_AN] += 1.0
+                st.world_force[0] = aw0
+                st.world_force[1] = aw1
+                st.world_force[2] = aw2
+                blk.acc_count += 1
             # block ∬ R f dt² with the specific force held over the step (as for ∫ R f dt)
             hd = 0.5 * dt_int * dt_int
-            s[S_A2] += s[S_A] * dt_int + s[S_AW] * hd
-            s[S_A2 + 1] += s[S_A + 1] * dt_int + s[S_AW + 1] * hd
-            s[S_A2 + 2] += s[S_A + 2] * dt_int + s[S_AW + 2] * hd
-            s[S_A] += s[S_AW] * dt_int
-            s[S_A + 1] += s[S_AW + 1] * dt_int
-            s[S_A + 2] += s[S_AW + 2] * dt_int
+            blk.int2_rf[0] += blk.int_rf[0] * dt_int + st.world_force[0] * hd
+            blk.int2_rf[1] += blk.int_rf[1] * dt_int + st.world_force[1] * hd
+            blk.int2_rf[2] += blk.int_rf[2] * dt_int + st.world_force[2] * hd
+            blk.int_rf[0] += st.world_force[0] * dt_int
+            blk.int_rf[1] += st.world_force[1] * dt_int
+            blk.int_rf[2] += st.world_force[2] * dt_int
         # --- rest detection: deviations from 1st-order low-passes (exact for any dt)
         if g_ok and a_ok:
-            if s[S_LP_INIT] == 0.0:
+            if not st.rest_lowpass_seeded:
                 for k in range(3):
-                    s[S_GLP + k] = gyr[i, k]
-                    s[S_ALP + k] = acc[i, k]
-                    s[S_GPREV + k] = gyr[i, k]
-                    s[S_APREV + k] = acc[i, k]
-                    s[S_ALP0 + k] = acc[i, k]
-                s[S_DIR_T] = 0.0
-                s[S_LP_INIT] = 1.0
-            if dt != s[S_DTC]:
-                s[S_DTC] = dt
-                s[S_ALPHA] = 1.0 - math.exp(-dt / tau_rest)
-                s[S_NALPHA] = 1.0 - math.exp(-dt / p[P_REST_NOISE_TAU])
+                    st.rest_gyr_lowpass[k] = gyr[i, k]
+                    st.rest_acc_lowpass[k] = acc[i, k]
+                    st.prev_gyr[k] = gyr[i, k]
+                    st.prev_acc[k] = acc[i, k]
+                    st.rest_acc_anchor[k] = acc[i, k]
+                st.rest_anchor_s = 0.0
+                st.rest_lowpass_seeded = True
+            if dt != cache.dt:
+                cache.dt = dt
+                cache.rest_alpha = 1.0 - math.exp(-dt / tau_rest)
+                cache.noise_alpha = 1.0 - math.exp(-dt / p[P_REST_NOISE_TAU])
             # white-noise variance from successive differences (var(x_k − x_{k−1}) = 2σ² for white
             # noise; smooth motion adds only its rate of change × dt, tiny at IMU rates)
-            an = s[S_NALPHA]
-            d2 = (gx - s[S_GPREV]) ** 2 + (gy - s[S_GPREV + 1]) ** 2 + (gz - s[S_GPREV + 2]) ** 2
-            s[S_GN2] += an * (0.5 * d2 - s[S_GN2])
-            d2 = (fx - s[S_APREV]) ** 2 + (fy - s[S_APREV + 1]) ** 2 + (fz - s[S_APREV + 2]) ** 2
-            s[S_AN2] += an * (0.5 * d2 - s[S_AN2])
-            s[S_GPREV] = gx
-            s[S_GPREV + 1] = gy
-            s[S_GPREV + 2] = gz
-            s[S_APREV] = fx
-            s[S_APREV + 1] = fy
-            s[S_APREV + 2] = fz
+            an = cache.noise_alpha
+            d2 = (
+                (gx - st.prev_gyr[0]) ** 2 + (gy - st.prev_gyr[1]) ** 2 + (gz - st.prev_gyr[2]) ** 2
+            )
+            st.gyr_noise_var += an * (0.5 * d2 - st.gyr_noise_var)
+            d2 = (
+                (fx - st.prev_acc[0]) ** 2 + (fy - st.prev_acc[1]) ** 2 + (fz - st.prev_acc[2]) ** 2
+            )
+            st.acc_noise_var += an * (0.5 * d2 - st.acc_noise_var)
+            st.prev_gyr[0] = gx
+            st.prev_gyr[1] = gy
+            st.prev_gyr[2] = gz
+            st.prev_acc[0] = fx
+            st.prev_acc[1] = fy
+            st.prev_acc[2] = fz
             kn = p[P_REST_NOISE_FACTOR]
-            thg = max(th_g2, kn * s[S_GN2])
-            tha = max(th_a2, kn * s[S_AN2])
-            al = s[S_ALPHA]
-            l0 = s[S_GLP] + al * (gx - s[S_GLP])
-            l1 = s[S_GLP + 1] + al * (gy - s[S_GLP + 1])
-            l2 = s[S_GLP + 2] + al * (gz - s[S_GLP + 2])
-            s[S_GLP] = l0
-            s[S_GLP + 1] = l1
-            s[S_GLP + 2] = l2
+            thg = max(th_g2, kn * st.gyr_noise_var)
+            tha = max(th_a2, kn * st.acc_noise_var)
+            al = cache.rest_alpha
+            l0 = st.rest_gyr_lowpass[0] + al * (gx - st.rest_gyr_lowpass[0])
+            l1 = st.rest_gyr_lowpass[1] + al * (gy - st.rest_gyr_lowpass[1])
+            l2 = st.rest_gyr_lowpass[2] + al * (gz - st.rest_gyr_lowpass[2])
+            st.rest_gyr_lowpass[0] = l0
+            st.rest_gyr_lowpass[1] = l1
+            st.rest_gyr_lowpass[2] = l2
             dg = (gx - l0) ** 2 + (gy - l1) ** 2 + (gz - l2) ** 2
-            m0 = s[S_ALP] + al * (fx - s[S_ALP])
-            m1 = s[S_ALP + 1] + al * (fy - s[S_ALP + 1])
-            m2 = s[S_ALP + 2] + al * (fz - s[S_ALP + 2])
-            s[S_ALP] = m0
-            s[S_ALP + 1] = m1
-            s[S_ALP + 2] = m2
+            m0 = st.rest_acc_lowpass[0] + al * (fx - st.rest_acc_lowpass[0])
+            m1 = st.rest_acc_lowpass[1] + al * (fy - st.rest_acc_lowpass[1])
+            m2 = st.rest_acc_lowpass[2] + al * (fz - st.rest_acc_lowpass[2])
+            st.rest_acc_lowpass[0] = m0
+            st.rest_acc_lowpass[1] = m1
+            st.rest_acc_lowpass[2] = m2
             da = (fx - m0) ** 2 + (fy - m1) ** 2 + (fz - m2) ** 2
             quiet = dg < thg and da < tha
             if not quiet:
-                s[S_REST_T] = 0.0
-                s[S_REST] = 0.0
-                s[S_DIR_T] = 0.0
+                st.rest_quiet_s = 0.0
+                st.at_rest = False
+                st.rest_anchor_s = 0.0
             else:
                 # dt_int, not dt: the time across a gap was not seen to be still
-                s[S_REST_T] += dt_int
+                st.rest_quiet_s += dt_int
                 # still also means the accelerometer's direction holds (a slow turn about a
                 # horizontal axis is quiet but not still): against an anchor, within a threshold
                 # raised to what the low-pass's noise explains (its variance ≈ σ² α/(2 − α))
-                dd = (m0 - s[S_ALP0]) ** 2 + (m1 - s[S_ALP0 + 1]) ** 2 + (m2 - s[S_ALP0 + 2]) ** 2
+                dd = (
+                    (m0 - st.rest_acc_anchor[0]) ** 2
+                    + (m1 - st.rest_acc_anchor[1]) ** 2
+                    + (m2 - st.rest_acc_anchor[2]) ** 2
+                )
                 thd = (p[P_REST_DIR_TH] * math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)) ** 2
-                thd = max(thd, kn * s[S_AN2] * al / (2.0 - al))
-                if s[S_DIR_T] == 0.0 or dd > thd:
-                    s[S_ALP0] = m0
-                    s[S_ALP0 + 1] = m1
-                    s[S_ALP0 + 2] = m2
-                    s[S_DIR_T] = 1e-9  # anchored now
-                    s[S_REST] = 0.0
+                thd = max(thd, kn * st.acc_noise_var * al / (2.0 - al))
+                if st.rest_anchor_s == 0.0 or dd > thd:
+                    st.rest_acc_anchor[0] = m0
+                    st.rest_acc_anchor[1] = m1
+                    st.rest_acc_anchor[2] = m2
+                    st.rest_anchor_s = 1e-9  # anchored now
+                    st.at_rest = False
                 else:
-                    s[S_DIR_T] += dt_int
-                still = s[S_REST_T] >= p[P_REST_MIN_T] and s[S_DIR_T] >= p[P_REST_MIN_T]
+                    st.rest_anchor_s += dt_int
+                still = st.rest_quiet_s >= p[P_REST_MIN_T] and st.rest_anchor_s >= p[P_REST_MIN_T]
                 if abs(l0) > bmax or abs(l1) > bmax or abs(l2) > bmax:
                     # still, but reading a rate beyond the bias bound: not used as rest
-                    s[S_REST] = 0.0
+                    st.at_rest = False
                     if still:
-                        s[S_QBEYOND] = 1.0
+                        blk.quiet_beyond_bound = True
                 elif still:
-                    s[S_REST] = 1.0
-            if s[S_REST] > 0.0:
-                s[S_GS] += gx
-                s[S_GS + 1] += gy
-                s[S_GS + 2] += gz
-                s[S_GN] += 1.0
-                s[S_GT] += dt_int
+                    st.at_rest = True
+            if st.at_rest:
+                blk.rest_gyr_sum[0] += gx
+                blk.rest_gyr_sum[1] += gy
+                blk.rest_gyr_sum[2] += gz
+                blk.rest_gyr_count += 1
+                blk.rest_gyr_s += dt_int
         # --- magnetometer in the world frame
         if m_ok:
-            s[S_MS] += r[0] * mx + r[1] * my + r[2] * mz
-            s[S_MS + 1] += r[3] * mx + r[4] * my + r[5] * mz
-            s[S_MS + 2] += r[6] * mx + r[7] * my + r[8] * mz
-            s[S_MN] += 1.0
+            blk.mag_sum[0] += r[0] * mx + r[1] * my + r[2] * mz
+            blk.mag_sum[1] += r[3] * mx + r[4] * my + r[5] * mz
+            blk.mag_sum[2] += r[6] * mx + r[7] * my + r[8] * mz
+            blk.mag_count += 1
         # --- block end: covariance work and corrections
-        if s[S_BT] >= period:
-            s[S_Q] = q0
-            s[S_Q + 1] = q1
-            s[S_Q + 2] = q2
-            s[S_Q + 3] = q3
-            _block_update(s, p, x, h, rec, rec_n, want_rec, i)
-            q0 = s[S_Q]
-            q1 = s[S_Q + 1]
-            q2 = s[S_Q + 2]
-            q3 = s[S_Q + 3]
+        if blk.time_s >= period:
+            st.quat[0] = q0
+            st.quat[1] = q1
+            st.quat[2] = q2
+            st.quat[3] = q3
+            _block_update(st, blk, cache, p, x, h, rec, rec_n, want_rec, i)
+            q0 = st.quat[0]
+            q1 = st.quat[1]
+            q2 = st.quat[2]
+            q3 = st.quat[3]
             r = qrotmat(q0, q1, q2, q3)
-            flags |= int(s[S_FLAGS])
+            flags |= st.last_flags
         else:
-            flags |= int(s[S_FLAGS]) & (
+            flags |= st.last_flags & (
                 FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED | FLAG_BIAS_AT_BOUND
             )
-        _write_q(out_q, i, q0, q1, q2, q3, s, lead)
-        out_b[i, 0] = s[S_B]
-        out_b[i, 1] = s[S_B + 1]
-        out_b[i, 2] = s[S_B + 2]
-        out_std[i, 0] = s[S_STD]
-        out_std[i, 1] = s[S_STD + 1]
-        out_std[i, 2] = s[S_STD + 2]
-        _write_cov(out_cov, i, s, cv, ch)
-        out_rest[i] = s[S_REST] > 0.0
+        _write_q(out_q, i, q0, q1, q2, q3, st, lead)
+        out_b[i, 0] = st.gyro_bias[0]
+        out_b[i, 1] = st.gyro_bias[1]
+        out_b[i, 2] = st.gyro_bias[2]
+        out_std[i, 0] = st.attitude_std[0]
+        out_std[i, 1] = st.attitude_std[1]
+        out_std[i, 2] = st.attitude_std[2]
+        _write_cov(out_cov, i, st, cv, ch)
+        out_rest[i] = st.at_rest
         out_flags[i] = flags
-    s[S_Q] = q0
-    s[S_Q + 1] = q1
-    s[S_Q + 2] = q2
-    s[S_Q + 3] = q3
+    st.quat[0] = q0
+    st.quat[1] = q1
+    st.quat[2] = q2
+    st.quat[3] = q3
 
 
 @kernel
-def _rec_start(s, p, rec, rec_n, i):
+def _rec_start(st, p, rec, rec_n, i):
     """Smoother record 0: the initial prior (no transition before it)."""
     if rec_n[0] >= rec.shape[0]:
         return
@@ -1294,7 +1256,7 @@ def _rec_start(s, p, rec, rec_n, i):
         row[k] = 0.0
     row[R_IDX] = i
     row[R_BREAK] = 1.0
-    _store_packed(s, row, R_DX + nxu, nxu)
+    _store_packed(st, row, R_DX + nxu, nxu)
     rec_n[0] += 1
     rec_n[1] = 0
     if rec_n[0] < rec.shape[0]:
@@ -1302,27 +1264,27 @@ def _rec_start(s, p, rec, rec_n, i):
 
 
 @kernel
-def _heading_start(s, p, q0, q1, q2, q3, mx, my, mz, i, rec_n):
+def _heading_start(st, p, q0, q1, q2, q3, mx, my, mz, i, rec_n):
     """The first magnetometer sample after a 6D start: take the heading from it. Returns q."""
     q = _heading_from_mag(q0, q1, q2, q3, mx, my, mz)
-    s[S_HINIT] = 1.0
+    st.heading_from_mag = True
     rec_n[2] = min(rec_n[2], i)
-    s[_pidx(2, 2)] = p[P_INIT_HEADING_STD] ** 2
+    st.P[2, 2] = p[P_INIT_HEADING_STD] ** 2
     rec_n[1] = 1  # the nominal heading jumped: the smoother does not smooth across it
     return q
 
 
 @kernel
-def _gap(s, p, dt, rec_n):
+def _gap(st, p, dt, rec_n):
     """A gap of dt s (> max_gap_s): nothing is known about the motion in it, so widen the
     attitude's covariance, restart velocity, position and the rest detector."""
     gv = min((p[P_GAP_RATE_STD] * dt) ** 2, 4.0)
     for k in range(3):
-        s[_pidx(k, k)] += gv
-    _restart_horizontal(s, p)
-    s[S_REST_T] = 0.0
-    s[S_REST] = 0.0
-    s[S_LP_INIT] = 0.0  # the low-passes restart from this sample: a gap is not rest
-    s[S_NGAP] += 1.0
+        st.P[k, k] += gv
+    _restart_horizontal(st, p)
+    st.rest_quiet_s = 0.0
+    st.at_rest = False
+    st.rest_lowpass_seeded = False  # the low-passes restart from this sample: a gap is not rest
+    st.gaps += 1
     rec_n[1] = 1  # velocity and position were reset: the smoother does not smooth across
-    _store_std(s, p)
+    _store_std(st, p)

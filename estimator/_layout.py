@@ -1,4 +1,5 @@
-"""Index constants shared by the kernel and the Python wrappers: parameter vector, state vector, flags.
+"""What the kernel and the Python wrappers share: the parameter vector's indices, the filter state's
+fields (a structured dtype), the smoother's record layout, the flag bits.
 
 Kept apart so that `filter.py` can name state entries without importing the compiled kernel's internals.
 """
@@ -25,147 +26,142 @@ from .params import KERNEL_SLOTS as _KERNEL_SLOTS  # noqa: E402
 globals().update({_name: _i for _i, _name in enumerate(_KERNEL_SLOTS)})
 NPARAM = len(_KERNEL_SLOTS)
 
-# ---- state vector
-S_Q = 0  # 4: quaternion [w, x, y, z]
-S_B = 4  # 3: gyro bias, rad/s
-S_V = 7  # 2: horizontal world velocity, m/s
-S_T = 9  # time of the last sample, s
-S_INIT = 10  # 1 once the attitude is initialised
-S_HINIT = 11  # 1 once the heading came from the magnetometer
-S_GLP = 12  # 3: low-passed gyro (rest detection)
-S_ALP = 15  # 3: low-passed acc (rest detection)
-S_REST_T = 18  # s spent below the rest thresholds
-S_REST = 19  # 1 while at rest
-S_LP_INIT = 20  # 1 once the rest low-passes are seeded
-S_BT = 21  # block: elapsed time, s
-S_A = 22  # 3: block Σ R f dt, m/s
-S_SI = 25  # 9: block ∫ R dt, s (row-major)
-S_GS = 34  # 3: block Σ gyr over rest samples
-S_GN = 37  # block rest gyro count
-S_GT = 38  # block rest gyro time, s
-S_AN = 39  # block valid acc count
-S_ROT = 40  # block Σ |ω| dt, rad
-S_MS = 41  # 3: block Σ R m
-S_MN = 44  # block valid mag count
-S_MREF_N = 45  # accepted field norm (≤ 0: none yet)
-S_MREF_D = 46  # accepted dip, rad
-S_MUND_T = 47  # s undisturbed
-S_MREJ_T = 48  # s rejected
-S_MCAND_N = 49  # candidate norm
-S_MCAND_D = 50  # candidate dip
-S_MCAND_T = 51  # s the candidate has been stable while rotating
-S_MDIST = 52  # 1 while the field is judged disturbed
-S_MGATE_T = 53  # s of continuous innovation gating
-S_AW = 54  # 3: last valid world-frame specific force (held over invalid acc samples)
-S_NSKIP_G = 57  # count of skipped gyro samples
-S_NSKIP_A = 58  # count of skipped acc samples
-S_NSKIP_M = 59  # count of skipped mag samples
-S_NGAP = 60  # count of gaps
-S_FLAGS = 61  # sticky flags of the last correction
-S_DTC = 62  # dt for which S_ALPHA is cached
-S_ALPHA = 63  # rest low-pass coefficient for S_DTC
-S_STD = 64  # 3: 1σ of δθ (local) after the last correction, rad
-S_BA = 67  # 3: accelerometer bias, m/s²
-S_PP = 70  # 2: horizontal world position (kinematic, relative to the start), m
-S_A2 = 72  # 3: block ∬ R f dt², m
-S_ROT2 = 75  # block Σ |ω|² dt, rad²/s
-S_MDLP = 76  # low-passed heading innovation of the accepted magnetometer blocks, rad
-S_MPHH = 77  # heading variance after the last accepted magnetometer update, rad²
-S_MROT = 78  # low-passed rotation rate |ω| for the magnetometer gate, rad/s
-S_MROTH = 79  # rad turned since the last accepted magnetometer update
-S_KV = 80  # velocity-prior variance factor estimated from its innovations
-S_KP = 81  # position-prior variance factor estimated from its innovations
-S_GOOD = 82  # 3: the last valid gyro sample, rad/s (the output prediction holds it over skips)
-S_BCLIP_T = 85  # s the gyro-bias estimate spent at its bound (any axis), since the start
-S_RELEVEL_T = 86  # s the quiet accelerometer has disagreed with the estimate beyond its uncertainty
-S_NRELEVEL = 87  # count of re-levellings
-S_QBEYOND = 88  # 1: in this block, quiet but with a low-passed rate beyond the bias bound
-S_GPREV = 89  # 3: previous gyro sample (rest detection's noise estimate), rad/s
-S_APREV = 92  # 3: previous accelerometer sample, m/s²
-S_GN2 = 95  # low-passed ½|Δgyr|² between samples: the gyro's white-noise variance (sum of axes)
-S_AN2 = 96  # the same for the accelerometer, (m/s²)²
-S_ALP0 = 97  # 3: the low-passed accelerometer when the sensor last counted as still (its anchor)
-S_DIR_T = 100  # s the low-passed accelerometer has stayed near its anchor while quiet
-S_NALPHA = 101  # noise low-pass coefficient for S_DTC
-S_P = 102  # NX*NX: error covariance, row-major
-NSTATE = S_P + NX * NX
+# ---- the filter's state, by name: one field list, from which the kernel's record (a numpy structured
+# dtype, read in the kernel as `st.quat[1]`, `blk.int_r[i, j]`) and the saved form are derived.
+# Four sections, so that what is state proper is visibly apart from what is not:
+#   state  the filter proper (nominal state, covariance, detectors' memories, counters)
+#   block  the sums over the current correction block (reset after every block update)
+#   cache  coefficients cached for the last dt (recomputed when dt changes)
+#   work   scratch of the block update (error mean, measurement rows); not saved
+# Each field: (section, name in the kernel, saved name, shape, type, meaning). `OrientationFilter.state`
+# saves the first three sections as {saved name: number or list} (a (3, 3) or (13, 13) field as a
+# flat row-major list), and `load_state` restores by those names, so a field added later starts
+# from zero in an older state. Flags are booleans and counts int64; the rest float64, SI units.
+F8 = "f8"
+I8 = "i8"
+BOOL = "?"
+FIELDS = (
+    ("state", "quat", "quat", (4,), F8, "[w, x, y, z], body to ENU"),
+    ("state", "gyro_bias", "gyro_bias", (3,), F8, "rad/s"),
+    ("state", "velocity", "velocity", (2,), F8, "horizontal world velocity, m/s"),
+    ("state", "time", "time", (), F8, "time of the last sample, s"),
+    ("state", "initialised", "initialised", (), BOOL, "the attitude is initialised"),
+    ("state", "heading_from_mag", "heading_from_mag", (), BOOL, "the heading came from the magnetometer"),
+    ("state", "rest_gyr_lowpass", "rest_gyr_lowpass", (3,), F8, "low-passed gyro (rest detection), rad/s"),
+    ("state", "rest_acc_lowpass", "rest_acc_lowpass", (3,), F8, "low-passed acc (rest detection), m/s²"),
+    ("state", "rest_quiet_s", "rest_quiet_s", (), F8, "s spent below the rest thresholds"),
+    ("state", "at_rest", "at_rest", (), BOOL, "at rest"),
+    ("state", "rest_lowpass_seeded", "rest_lowpass_seeded", (), BOOL, "the rest low-passes are seeded"),
+    ("state", "mag_ref_norm", "mag_ref_norm", (), F8, "accepted field norm (≤ 0: none yet)"),
+    ("state", "mag_ref_dip", "mag_ref_dip_rad", (), F8, "accepted dip, rad"),
+    ("state", "mag_undisturbed_s", "mag_undisturbed_s", (), F8, "s undisturbed"),
+    ("state", "mag_rejected_s", "mag_rejected_s", (), F8, "s rejected"),
+    ("state", "mag_candidate_norm", "mag_candidate_norm", (), F8, "candidate norm"),
+    ("state", "mag_candidate_dip", "mag_candidate_dip_rad", (), F8, "candidate dip, rad"),
+    ("state", "mag_candidate_s", "mag_candidate_s", (), F8, "s the candidate has been stable while rotating"),
+    ("state", "mag_disturbed", "mag_disturbed", (), BOOL, "the field is judged disturbed"),
+    ("state", "mag_gated_s", "mag_gated_s", (), F8, "s of continuous innovation gating"),
+    ("state", "world_force", "world_specific_force", (3,), F8, "last valid world-frame specific force (held over invalid acc samples), m/s²"),
+    ("state", "skipped_gyr", "skipped_gyr", (), I8, "count of skipped gyro samples"),
+    ("state", "skipped_acc", "skipped_acc", (), I8, "count of skipped acc samples"),
+    ("state", "skipped_mag", "skipped_mag", (), I8, "count of skipped mag samples"),
+    ("state", "gaps", "gaps", (), I8, "count of gaps"),
+    ("state", "last_flags", "block_flags", (), I8, "FLAG_* bits of the last block update"),
+    ("state", "attitude_std", "attitude_std", (3,), F8, "1σ of δθ (local) after the last correction, rad"),
+    ("state", "acc_bias", "acc_bias", (3,), F8, "accelerometer bias, m/s²"),
+    ("state", "position", "position", (2,), F8, "horizontal world position (kinematic, relative to the start), m"),
+    ("state", "mag_innovation_lp", "mag_innovation_lowpass_rad", (), F8, "low-passed heading innovation of the accepted magnetometer blocks, rad"),
+    ("state", "mag_heading_var_after", "mag_heading_var_after", (), F8, "heading variance after the last accepted magnetometer update, rad²"),
+    ("state", "mag_rate_lp", "mag_rate_lowpass", (), F8, "low-passed rotation rate |ω| for the magnetometer gate, rad/s"),
+    ("state", "mag_turned_since_update", "mag_turned_since_update_rad", (), F8, "rad turned since the last accepted magnetometer update"),
+    ("state", "velocity_prior_factor", "velocity_prior_factor", (), F8, "velocity-prior variance factor estimated from its innovations"),
+    ("state", "position_prior_factor", "position_prior_factor", (), F8, "position-prior variance factor estimated from its innovations"),
+    ("state", "last_good_gyr", "last_good_gyr", (3,), F8, "the last valid gyro sample (the output prediction holds it over skips), rad/s"),
+    ("state", "bias_at_bound_s", "bias_at_bound_s", (), F8, "s the gyro-bias estimate spent at its bound (any axis), since the start"),
+    ("state", "relevel_disagree_s", "relevel_disagree_s", (), F8, "s the quiet accelerometer has disagreed with the estimate beyond its uncertainty"),
+    ("state", "relevels", "relevels", (), I8, "count of re-levellings"),
+    ("state", "prev_gyr", "prev_gyr", (3,), F8, "previous gyro sample (rest detection's noise estimate), rad/s"),
+    ("state", "prev_acc", "prev_acc", (3,), F8, "previous accelerometer sample, m/s²"),
+    ("state", "gyr_noise_var", "gyr_noise_var", (), F8, "low-passed ½|Δgyr|² between samples: the gyro's white-noise variance (sum of axes)"),
+    ("state", "acc_noise_var", "acc_noise_var", (), F8, "the same for the accelerometer, (m/s²)²"),
+    ("state", "rest_acc_anchor", "rest_acc_anchor", (3,), F8, "the low-passed accelerometer when the sensor last counted as still, m/s²"),
+    ("state", "rest_anchor_s", "rest_anchor_s", (), F8, "s the low-passed accelerometer has stayed near its anchor while quiet"),
+    ("state", "P", "covariance", (NX, NX), F8, "error covariance"),
+    ("block", "time_s", "block_s", (), F8, "elapsed time, s"),
+    ("block", "int_rf", "block_int_rf", (3,), F8, "Σ R f dt, m/s"),
+    ("block", "int_r", "block_int_r", (3, 3), F8, "∫ R dt, s"),
+    ("block", "rest_gyr_sum", "block_rest_gyr_sum", (3,), F8, "Σ gyr over rest samples, rad/s"),
+    ("block", "rest_gyr_count", "block_rest_gyr_count", (), I8, "rest gyro count"),
+    ("block", "rest_gyr_s", "block_rest_gyr_s", (), F8, "rest gyro time, s"),
+    ("block", "acc_count", "block_acc_count", (), I8, "valid acc count"),
+    ("block", "turned", "block_turned_rad", (), F8, "Σ |ω| dt, rad"),
+    ("block", "mag_sum", "block_mag_sum", (3,), F8, "Σ R m"),
+    ("block", "mag_count", "block_mag_count", (), I8, "valid mag count"),
+    ("block", "int2_rf", "block_int2_rf", (3,), F8, "∬ R f dt², m"),
+    ("block", "turned_sq", "block_turned_sq", (), F8, "Σ |ω|² dt, rad²/s"),
+    ("block", "quiet_beyond_bound", "block_quiet_beyond_bound", (), BOOL, "quiet but with a low-passed rate beyond the bias bound"),
+    ("cache", "dt", "cache_dt", (), F8, "the dt of the two coefficients below, s"),
+    ("cache", "rest_alpha", "cache_rest_alpha", (), F8, "rest low-pass coefficient for dt"),
+    ("cache", "noise_alpha", "cache_noise_alpha", (), F8, "noise low-pass coefficient for dt"),
+    ("work", "x", None, (NX,), F8, "error mean of the block update"),
+    ("work", "h", None, (4 * NX,), F8, "measurement rows and P h"),
+)  # fmt: skip
+SECTIONS = ("state", "block", "cache", "work")
 
-# ---- the state's fields by name: what `OrientationFilter.state` saves and `load_state` restores,
-# keyed by these names (not by slot), so a field added later starts from zero in an older state
-STATE_NAMES = {
-    "S_Q": "quat",  # [w, x, y, z], body to ENU
-    "S_B": "gyro_bias",  # rad/s
-    "S_V": "velocity",  # horizontal world, m/s
-    "S_T": "time",  # s, of the last sample
-    "S_INIT": "initialised",  # flag
-    "S_HINIT": "heading_from_mag",  # flag
-    "S_GLP": "rest_gyr_lowpass",  # rad/s
-    "S_ALP": "rest_acc_lowpass",  # m/s²
-    "S_REST_T": "rest_quiet_s",
-    "S_REST": "at_rest",  # flag
-    "S_LP_INIT": "rest_lowpass_seeded",  # flag
-    "S_BT": "block_s",
-    "S_A": "block_int_rf",  # ∫R f dt, m/s
-    "S_SI": "block_int_r",  # ∫R dt, s, row-major
-    "S_GS": "block_rest_gyr_sum",
-    "S_GN": "block_rest_gyr_count",
-    "S_GT": "block_rest_gyr_s",
-    "S_AN": "block_acc_count",
-    "S_ROT": "block_turned_rad",
-    "S_MS": "block_mag_sum",
-    "S_MN": "block_mag_count",
-    "S_MREF_N": "mag_ref_norm",
-    "S_MREF_D": "mag_ref_dip_rad",
-    "S_MUND_T": "mag_undisturbed_s",
-    "S_MREJ_T": "mag_rejected_s",
-    "S_MCAND_N": "mag_candidate_norm",
-    "S_MCAND_D": "mag_candidate_dip_rad",
-    "S_MCAND_T": "mag_candidate_s",
-    "S_MDIST": "mag_disturbed",  # flag
-    "S_MGATE_T": "mag_gated_s",
-    "S_AW": "world_specific_force",  # m/s², held over invalid samples
-    "S_NSKIP_G": "skipped_gyr",  # count
-    "S_NSKIP_A": "skipped_acc",  # count
-    "S_NSKIP_M": "skipped_mag",  # count
-    "S_NGAP": "gaps",  # count
-    "S_FLAGS": "block_flags",  # FLAG_* bits of the last block
-    "S_DTC": "cache_dt",  # cache: the dt of the two coefficients below
-    "S_ALPHA": "cache_rest_alpha",
-    "S_STD": "attitude_std",  # rad
-    "S_BA": "acc_bias",  # m/s²
-    "S_PP": "position",  # horizontal world, m
-    "S_A2": "block_int2_rf",  # ∬R f dt², m
-    "S_ROT2": "block_turned_sq",  # Σ|ω|²dt, rad²/s
-    "S_MDLP": "mag_innovation_lowpass_rad",
-    "S_MPHH": "mag_heading_var_after",  # rad²
-    "S_MROT": "mag_rate_lowpass",  # rad/s
-    "S_MROTH": "mag_turned_since_update_rad",
-    "S_KV": "velocity_prior_factor",
-    "S_KP": "position_prior_factor",
-    "S_GOOD": "last_good_gyr",  # rad/s
-    "S_BCLIP_T": "bias_at_bound_s",
-    "S_RELEVEL_T": "relevel_disagree_s",
-    "S_NRELEVEL": "relevels",  # count
-    "S_QBEYOND": "block_quiet_beyond_bound",  # flag
-    "S_GPREV": "prev_gyr",  # rad/s
-    "S_APREV": "prev_acc",  # m/s²
-    "S_GN2": "gyr_noise_var",
-    "S_AN2": "acc_noise_var",
-    "S_ALP0": "rest_acc_anchor",  # m/s²
-    "S_DIR_T": "rest_anchor_s",
-    "S_NALPHA": "cache_noise_alpha",
-    "S_P": "covariance",  # NX*NX, row-major
+
+def _dtype():
+    import numpy as np
+
+    parts = [
+        (sec, np.dtype([(f[1], f[4], f[3]) for f in FIELDS if f[0] == sec], align=True))
+        for sec in SECTIONS
+    ]
+    return np.dtype(parts, align=True)
+
+
+FILTER_DTYPE = _dtype()
+# saved name -> (section, name in the kernel, shape): what `state` saves and `load_state` reads
+SAVED = {f[2]: (f[0], f[1], f[3]) for f in FIELDS if f[2] is not None}
+
+# ---- versions 2-5 saved one flat float vector, restored by offset: version 5's layout (saved
+# names and widths in slot order; the covariance at slot V5_COVARIANCE_AT). Versions 2-4 lacked
+# slots just before the covariance (`filter._OLD_S_P`), which a migration fills with zero.
+V5_LAYOUT = (
+    ("quat", 4), ("gyro_bias", 3), ("velocity", 2), ("time", 1), ("initialised", 1),
+    ("heading_from_mag", 1), ("rest_gyr_lowpass", 3), ("rest_acc_lowpass", 3), ("rest_quiet_s", 1),
+    ("at_rest", 1), ("rest_lowpass_seeded", 1), ("block_s", 1), ("block_int_rf", 3),
+    ("block_int_r", 9), ("block_rest_gyr_sum", 3), ("block_rest_gyr_count", 1),
+    ("block_rest_gyr_s", 1), ("block_acc_count", 1), ("block_turned_rad", 1), ("block_mag_sum", 3),
+    ("block_mag_count", 1), ("mag_ref_norm", 1), ("mag_ref_dip_rad", 1), ("mag_undisturbed_s", 1),
+    ("mag_rejected_s", 1), ("mag_candidate_norm", 1), ("mag_candidate_dip_rad", 1),
+    ("mag_candidate_s", 1), ("mag_disturbed", 1), ("mag_gated_s", 1), ("world_specific_force", 3),
+    ("skipped_gyr", 1), ("skipped_acc", 1), ("skipped_mag", 1), ("gaps", 1), ("block_flags", 1),
+    ("cache_dt", 1), ("cache_rest_alpha", 1), ("attitude_std", 3), ("acc_bias", 3),
+    ("position", 2), ("block_int2_rf", 3), ("block_turned_sq", 1),
+    ("mag_innovation_lowpass_rad", 1), ("mag_heading_var_after", 1), ("mag_rate_lowpass", 1),
+    ("mag_turned_since_update_rad", 1), ("velocity_prior_factor", 1), ("position_prior_factor", 1),
+    ("last_good_gyr", 3), ("bias_at_bound_s", 1), ("relevel_disagree_s", 1), ("relevels", 1),
+    ("block_quiet_beyond_bound", 1), ("prev_gyr", 3), ("prev_acc", 3), ("gyr_noise_var", 1),
+    ("acc_noise_var", 1), ("rest_acc_anchor", 3), ("rest_anchor_s", 1), ("cache_noise_alpha", 1),
+    ("covariance", NX * NX),
+)  # fmt: skip
+V5_COVARIANCE_AT = 102
+V5_LENGTH = V5_COVARIANCE_AT + NX * NX
+# the slots version 5 added (saved name: width), all just before the covariance; a version-4
+# vector migrates with these at zero (for validators: none of them is a quaternion or a covariance)
+V5_ADDED = {
+    "bias_at_bound_s": 1,
+    "relevel_disagree_s": 1,
+    "relevels": 1,
+    "block_quiet_beyond_bound": 1,
+    "prev_gyr": 3,
+    "prev_acc": 3,
+    "gyr_noise_var": 1,
+    "acc_noise_var": 1,
+    "rest_acc_anchor": 3,
+    "rest_anchor_s": 1,
+    "cache_noise_alpha": 1,
 }
-
-
-def _fields() -> dict[str, tuple[int, int]]:
-    """name -> (first slot, width), in slot order; the widths follow from the next field's slot."""
-    slots = sorted((globals()[k], k) for k in STATE_NAMES)
-    ends = [s for s, _ in slots[1:]] + [NSTATE]
-    return {STATE_NAMES[k]: (s, e - s) for (s, k), e in zip(slots, ends, strict=True)}
-
-
-STATE_FIELDS = _fields()
 
 # ---- smoother records (offline only): per block the forward pass (`_kernel`) stores what the RTS backward pass
 # needs: the covariance after the block (after injection), the injected error mean, and what defines
@@ -191,19 +187,3 @@ FLAG_SKIPPED = 8  # this sample had a non-finite or saturated gyro/acc/mag value
 FLAG_GAP = 16  # a gap longer than max_gap_s ended at this sample
 FLAG_BIAS_AT_BOUND = 32  # the gyro-bias estimate is held at ±gyro_bias_max_rad_s on some axis
 FLAG_RELEVELED = 64  # the tilt was reset to the quiet accelerometer's vertical at this sample
-
-# the state slots version 5 added (name: width), all just before the covariance; a version-4
-# vector migrates with these at zero (for validators: none of them is a quaternion or a covariance)
-STATE_SLOTS_V5 = {
-    "S_BCLIP_T": 1,
-    "S_RELEVEL_T": 1,
-    "S_NRELEVEL": 1,
-    "S_QBEYOND": 1,
-    "S_GPREV": 3,
-    "S_APREV": 3,
-    "S_GN2": 1,
-    "S_AN2": 1,
-    "S_ALP0": 3,
-    "S_DIR_T": 1,
-    "S_NALPHA": 1,
-}

@@ -16,10 +16,10 @@ from .params import FilterParams, make_params
 HARD_IRON_DEFAULT = False
 
 _STATE_VERSION = 6
-# version 6 saves the fields by name (`_layout.STATE_FIELDS`); versions 2-5 saved the flat vector,
+# version 6 saves the fields by name (`_layout.SAVED`); versions 2-5 saved a flat vector,
 # restored by offset: where the covariance started in each (the slots before it that a version
-# lacked start at 0; version 5 is the current layout)
-_OLD_S_P = {2: 76, 3: 80, 4: 85, 5: L.S_P}
+# lacked start at 0; version 5's layout is `_layout.V5_LAYOUT`)
+_OLD_S_P = {2: 76, 3: 80, 4: 85, 5: L.V5_COVARIANCE_AT}
 
 
 def check_inputs(t, gyr, acc, mag):
@@ -97,9 +97,7 @@ class OrientationFilter:
         self.hard_iron = make_hard_iron(hard_iron, self.calibration)
         self.params: FilterParams = make_params(params)
         self._p = self.params.vector()
-        self._s = _initial_state()
-        self._x = np.zeros(L.NX)
-        self._h = np.zeros(4 * L.NX)
+        self._f = _initial_filter()
         self._dummy_rec = np.zeros((1, 1))
         self._dummy_rec_n = np.zeros(3, dtype=np.int64)
 
@@ -116,9 +114,10 @@ class OrientationFilter:
         t, gyr, acc, mag = check_inputs(t, gyr, acc, mag)
         if self.calibration is not None:
             gyr, acc, mag = calibrated(self.calibration, self.params, gyr, acc, mag)
-        if t.shape[0] and self._s[L.S_INIT] > 0 and t[0] < self._s[L.S_T]:
+        st = self._st
+        if t.shape[0] and st["initialised"] and t[0] < st["time"]:
             raise ValueError(
-                f"t must continue after the previous chunk (last t = {self._s[L.S_T]!r} s), got {t[0]!r}"
+                f"t must continue after the previous chunk (last t = {st['time']!r} s), got {t[0]!r}"
             )
         if self.hard_iron is None or mag is None:
             return self._run(t, gyr, acc, mag)
@@ -131,7 +130,7 @@ class OrientationFilter:
         parts = []
         for a, b in itertools.pairwise(cuts):
             if a > 0:
-                _retake_heading(self._s)
+                _retake_heading(self._st)
             if b > a:
                 parts.append(self._run(t[a:b], gyr[a:b], acc[a:b], mag[a:b]))
         est = parts[0] if len(parts) == 1 else _join(parts)
@@ -156,9 +155,7 @@ class OrientationFilter:
         want_rec = rec is not None
         _run(
             self._p,
-            self._s,
-            self._x,
-            self._h,
+            self._f,
             t,
             gyr,
             acc,
@@ -179,36 +176,38 @@ class OrientationFilter:
         return est
 
     @property
+    def _st(self) -> np.void:
+        """The filter's state proper (a record viewing `self._f`; writes land there)."""
+        return self._f[0]["state"]
+
+    @property
     def quat(self) -> np.ndarray:
         """(4,) current orientation [w, x, y, z] body to ENU (NaN before initialisation)."""
-        if self._s[L.S_INIT] == 0:
+        if not self._st["initialised"]:
             return np.full(4, np.nan)
-        return self._s[L.S_Q : L.S_Q + 4].copy()
+        return self._st["quat"].copy()
 
     @property
     def gyro_bias(self) -> np.ndarray:
         """(3,) rad/s current gyro bias estimate."""
-        return self._s[L.S_B : L.S_B + 3].copy()
+        return self._st["gyro_bias"].copy()
 
     @property
     def covariance(self) -> np.ndarray:
         """(13, 13) error covariance over [φ (world-aligned attitude, rad), δb (rad/s), δv_xy (m/s),
         δp_xy (m), δb_acc (m/s²)]."""
-        return self._s[L.S_P :].reshape(L.NX, L.NX).copy()
+        return self._st["P"].copy()
 
     @property
     def counts(self) -> dict[str, int | float]:
         """Numbers of skipped gyro/acc/mag samples, of gaps and of re-levellings so far, and the
         seconds the gyro-bias estimate spent at its bound (`bias_at_bound_s`; nonzero: the
         bound `gyro_bias_max_rad_s` is too tight for this sensor)."""
-        s = self._s
+        st = self._st
         return {
-            "skipped_gyr": int(s[L.S_NSKIP_G]),
-            "skipped_acc": int(s[L.S_NSKIP_A]),
-            "skipped_mag": int(s[L.S_NSKIP_M]),
-            "gaps": int(s[L.S_NGAP]),
-            "relevels": int(s[L.S_NRELEVEL]),
-            "bias_at_bound_s": round(float(s[L.S_BCLIP_T]), 3),
+            **{k: int(st[k]) for k in ("skipped_gyr", "skipped_acc", "skipped_mag", "gaps")},
+            "relevels": int(st["relevels"]),
+            "bias_at_bound_s": round(float(st["bias_at_bound_s"]), 3),
         }
 
     @property
@@ -217,7 +216,7 @@ class OrientationFilter:
 
         Nonzero means the bound is too tight for this sensor (the estimate is wrong by the
         excess): raise `gyro_bias_max_rad_s` to the datasheet's zero-rate offset, or calibrate."""
-        return float(self._s[L.S_BCLIP_T])
+        return float(self._st["bias_at_bound_s"])
 
     def seed_hard_iron(self, calibration) -> None:
         """Seed the hard-iron estimate for samples already corrected by `calibration` (as the
@@ -241,7 +240,7 @@ class OrientationFilter:
         out = {
             "version": _STATE_VERSION,
             "params": self.params.to_dict(),
-            "fields": state_fields(self._s),
+            "fields": state_fields(self._f),
         }
         if self.hard_iron is not None:
             out["hard_iron"] = self.hard_iron.state
@@ -262,9 +261,9 @@ class OrientationFilter:
         if missing:
             raise ValueError(f"state is missing {missing}; save it with OrientationFilter.state")
         if data == "fields":
-            vec = state_vector(state["fields"])
+            values = field_values(state["fields"])
         else:
-            vec = _migrated_vector(state["vector"], _OLD_S_P[state["version"]])
+            values = _migrated_values(state["vector"], _OLD_S_P[state["version"]])
         if not isinstance(state["params"], dict):
             raise ValueError("state['params'] must be a dict of filter parameters")
         try:
@@ -272,7 +271,7 @@ class OrientationFilter:
             params = make_params(dict(state["params"]), warn=False)
         except TypeError as exc:  # an unknown parameter name
             raise ValueError(f"state['params']: {exc}") from None
-        check_state_vector(vec, params.vector())
+        check_state_values(values, params.vector())
         hard_iron = None
         if state.get("hard_iron") is not None:
             hard_iron = HardIronEstimator()
@@ -280,7 +279,7 @@ class OrientationFilter:
         self.hard_iron = hard_iron
         self.params = params
         self._p = self.params.vector()
-        self._s = vec.copy()
+        self._f = filter_record(values)
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> OrientationFilter:
@@ -331,17 +330,14 @@ def raw_hard_iron(calibration, h, std):
     return calibration.mag_hard_iron_ut + h @ s.T, np.sqrt((std**2) @ (s**2).T)
 
 
-def _retake_heading(s: np.ndarray) -> None:
+def _retake_heading(st: np.void) -> None:
     """Make the kernel take its heading (and its field reference) afresh from the next
     magnetometer sample, as after a 6D start: the field it saw so far was corrected by a wrong
     hard iron."""
-    s[L.S_HINIT] = 0.0
-    s[L.S_MREF_N] = 0.0
-    s[L.S_MCAND_N] = 0.0
-    s[L.S_MCAND_T] = 0.0
-    s[L.S_MDLP] = 0.0
-    s[L.S_MGATE_T] = 0.0
-    s[L.S_MREJ_T] = 0.0
+    st["heading_from_mag"] = False
+    for name in ("mag_ref_norm", "mag_candidate_norm", "mag_candidate_s", "mag_innovation_lp",
+                 "mag_gated_s", "mag_rejected_s"):  # fmt: skip
+        st[name] = 0.0
 
 
 def _join(parts: list[OrientationEstimate]) -> OrientationEstimate:
@@ -356,31 +352,48 @@ def _join(parts: list[OrientationEstimate]) -> OrientationEstimate:
     )  # fmt: skip
 
 
-_FLAGS_01 = {"S_INIT": "initialised", "S_HINIT": "heading initialised", "S_REST": "at rest",
-             "S_LP_INIT": "rest low-passes seeded", "S_MDIST": "field disturbed"}  # fmt: skip
-_COUNTS = ("S_NSKIP_G", "S_NSKIP_A", "S_NSKIP_M", "S_NGAP", "S_GN", "S_AN", "S_MN")
+_FLAGS = {"initialised": "initialised", "heading_from_mag": "heading initialised",
+          "at_rest": "at rest", "rest_lowpass_seeded": "rest low-passes seeded",
+          "mag_disturbed": "field disturbed", "block_quiet_beyond_bound": "quiet beyond the bound"}  # fmt: skip
 
 
-def state_fields(s: np.ndarray) -> dict[str, float | list[float]]:
-    """The state vector (NSTATE,) as {field name: float, or list for a field of several slots}."""
-    return {
-        name: float(s[at]) if n == 1 else [float(v) for v in s[at : at + n]]
-        for name, (at, n) in L.STATE_FIELDS.items()
-    }
+def _kind(saved: str) -> str:
+    """numpy's kind of a saved field in the record: 'f' float, 'i' count, 'b' flag."""
+    sec, name, _ = L.SAVED[saved]
+    return L.FILTER_DTYPE[sec][name].base.kind
 
 
-def state_vector(fields: Any) -> np.ndarray:
-    """The state vector from `state_fields`' dict. A field it lacks (saved before that field
-    existed) starts at 0, and then the rest detector re-seeds and its cached coefficients are
-    recomputed; an unknown name or a wrong length is refused, naming the field."""
+def _width(saved: str) -> int:
+    return int(np.prod(L.SAVED[saved][2], dtype=int))
+
+
+def state_fields(f: np.ndarray) -> dict[str, float | int | list[float]]:
+    """The filter record `f` (`_layout.FILTER_DTYPE`, 1 element) as {saved name: number, or a
+    flat row-major list for a field of several values}; counts and flags as ints."""
+    out: dict[str, float | int | list[float]] = {}
+    for saved, (sec, name, shape) in L.SAVED.items():
+        v = f[0][sec][name]
+        if shape:
+            out[saved] = [float(a) for a in np.ravel(v)]
+        else:
+            out[saved] = int(v) if _kind(saved) in "ib" else float(v)
+    return out
+
+
+def field_values(fields: Any) -> dict[str, np.ndarray]:
+    """{saved name: float64 array (width,)} from `state_fields`' dict. A field it lacks (saved
+    before that field existed) starts at 0, and then the rest detector re-seeds and its cached
+    coefficients are recomputed; an unknown name or a wrong length is refused, naming the field."""
     if not isinstance(fields, dict):
         raise ValueError("state['fields'] must be a dict of field name to number or list")
-    unknown = sorted(set(fields) - set(L.STATE_FIELDS))
+    unknown = sorted(set(fields) - set(L.SAVED))
     if unknown:
         raise ValueError(f"state['fields'] has unknown field(s) {unknown}")
-    vec = np.zeros(L.NSTATE)
-    for name, (at, n) in L.STATE_FIELDS.items():
+    values = {}
+    for name in L.SAVED:
+        n = _width(name)
         if name not in fields:
+            values[name] = np.zeros(n)
             continue
         try:
             v = np.asarray(fields[name], dtype=np.float64)
@@ -389,55 +402,65 @@ def state_vector(fields: Any) -> np.ndarray:
         if v.shape != ((n,) if n > 1 else ()):
             want = "a number" if n == 1 else f"a list of {n} numbers"
             raise ValueError(f"state field '{name}' must be {want}, got shape {v.shape}")
-        vec[at : at + n] = v
-    if len(fields) < len(L.STATE_FIELDS):
-        _restart_caches(vec)
-    return vec
+        values[name] = v.reshape(n)
+    if len(fields) < len(L.SAVED):
+        _restart_caches(values)
+    return values
 
 
-def _migrated_vector(value: Any, old_s_p: int) -> np.ndarray:
-    """A version 2-5 flat vector in today's layout: the slots its version lacked (all just before
-    the covariance) start at 0."""
+def _migrated_values(value: Any, old_s_p: int) -> dict[str, np.ndarray]:
+    """A version 2-5 flat vector by saved name, read in version 5's layout (`_layout.V5_LAYOUT`):
+    the slots its version lacked (all just before the covariance) start at 0."""
     try:
         vec = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
         raise ValueError("state['vector'] must be a list of numbers") from None
-    if old_s_p != L.S_P and vec.shape == (old_s_p + L.NX * L.NX,):
-        vec = np.concatenate([vec[:old_s_p], np.zeros(L.S_P - old_s_p), vec[old_s_p:]])
-        _restart_caches(vec)
-    if vec.shape != (L.NSTATE,):
-        raise ValueError(f"state['vector'] must have length {L.NSTATE}, got shape {vec.shape}")
-    return vec
+    new_s_p = L.V5_COVARIANCE_AT
+    migrated = old_s_p != new_s_p and vec.shape == (old_s_p + L.NX * L.NX,)
+    if migrated:
+        vec = np.concatenate([vec[:old_s_p], np.zeros(new_s_p - old_s_p), vec[old_s_p:]])
+    if vec.shape != (L.V5_LENGTH,):
+        raise ValueError(f"state['vector'] must have length {L.V5_LENGTH}, got shape {vec.shape}")
+    values = {}
+    at = 0
+    for name, n in L.V5_LAYOUT:
+        values[name] = vec[at : at + n].copy()
+        at += n
+    if migrated:
+        _restart_caches(values)
+    return values
 
 
-def _restart_caches(vec: np.ndarray) -> None:
-    vec[L.S_DTC] = -1.0  # recompute the cached low-pass coefficients (new ones among them)
-    vec[L.S_LP_INIT] = 0.0  # re-seed the rest detector's low-passes and noise estimate
+def _restart_caches(values: dict[str, np.ndarray]) -> None:
+    values["cache_dt"][:] = -1.0  # recompute the cached low-pass coefficients (new ones among them)
+    values["rest_lowpass_seeded"][:] = (
+        0.0  # re-seed the rest detector's low-passes and noise estimate
+    )
 
 
-def _field_of(index: int) -> str:
-    for name, (at, n) in L.STATE_FIELDS.items():
-        if at <= index < at + n:
-            return name if n == 1 else f"{name}[{index - at}]"
-    return str(index)
+def filter_record(values: dict[str, np.ndarray]) -> np.ndarray:
+    """The kernel's filter record (1 element of `_layout.FILTER_DTYPE`) from checked values."""
+    f = np.zeros(1, L.FILTER_DTYPE)
+    for saved, (sec, name, shape) in L.SAVED.items():
+        f[0][sec][name] = values[saved].reshape(shape)
+    return f
 
 
-def check_state_vector(s: np.ndarray, p: np.ndarray) -> None:
-    """Refuse a state vector (NSTATE,) that no filter run can produce, naming the slot: every
-    value finite, a unit quaternion, a symmetric positive semi-definite covariance, the gyro bias
-    within the parameters' gyro_bias_max_rad_s (`p`, the parameter vector), 0/1 flags and whole
-    non-negative counts. Slots are found by their names in `_layout`, not by offset."""
-    bad = np.flatnonzero(~np.isfinite(s))
-    if bad.size:
-        raise ValueError(
-            f"state has {bad.size} non-finite values (first in field '{_field_of(bad[0])}')"
-        )
-    q = s[L.S_Q : L.S_Q + 4]
+def check_state_values(values: dict[str, np.ndarray], p: np.ndarray) -> None:
+    """Refuse state values that no filter run can produce, naming the field: every value finite,
+    a unit quaternion, a symmetric positive semi-definite covariance, the gyro bias within the
+    parameters' gyro_bias_max_rad_s (`p`, the parameter vector), 0/1 flags and whole
+    non-negative counts."""
+    for name, v in values.items():
+        bad = np.flatnonzero(~np.isfinite(v))
+        if bad.size:
+            where = name if v.size == 1 else f"{name}[{bad[0]}]"
+            raise ValueError(f"state has {bad.size} non-finite values (first in field '{where}')")
+    q = values["quat"]
     norm = float(np.sqrt(q @ q))
     if abs(norm - 1.0) > 1e-6:
         raise ValueError(f"state quaternion must be a unit [w, x, y, z], got |q| = {norm:.9g}")
-    n = L.NX
-    cov = s[L.S_P : L.S_P + n * n].reshape(n, n)
+    cov = values["covariance"].reshape(L.NX, L.NX)
     scale = max(1.0, float(np.abs(cov).max()))
     if np.abs(cov - cov.T).max() > 1e-9 * scale:
         raise ValueError("state covariance must be symmetric")
@@ -446,28 +469,26 @@ def check_state_vector(s: np.ndarray, p: np.ndarray) -> None:
         raise ValueError(
             f"state covariance must be positive semi-definite, smallest eigenvalue {low:.3g}"
         )
-    bias = float(np.abs(s[L.S_B : L.S_B + 3]).max())
+    bias = float(np.abs(values["gyro_bias"]).max())
     if bias > p[L.P_BIAS_MAX] * (1 + 1e-9):
         raise ValueError(
             f"state gyro bias {bias:.3g} rad/s is beyond gyro_bias_max_rad_s {p[L.P_BIAS_MAX]:.3g}"
         )
-    if np.any(s[L.S_STD : L.S_STD + 3] < 0):
+    if np.any(values["attitude_std"] < 0):
         raise ValueError("state attitude 1σ must be >= 0 rad")
-    for name, what in _FLAGS_01.items():
-        v = s[getattr(L, name)]
-        if v not in (0.0, 1.0):
-            raise ValueError(f"state flag '{what}' must be 0 or 1, got {v:g}")
-    for name in _COUNTS:
-        v = s[getattr(L, name)]
-        if v < 0 or v != np.floor(v):
-            raise ValueError(
-                f"state count {name[2:].lower()} must be a whole number >= 0, got {v:g}"
-            )
+    for name in L.SAVED:
+        v = float(values[name][0])
+        if _kind(name) == "b" and v not in (0.0, 1.0):
+            raise ValueError(f"state flag '{_FLAGS[name]}' must be 0 or 1, got {v:g}")
+        if _kind(name) == "i" and name != "block_flags" and (v < 0 or v != np.floor(v)):
+            raise ValueError(f"state count {name} must be a whole number >= 0, got {v:g}")
+    flags = float(values["block_flags"][0])
+    if not (0 <= flags < 256 and flags == np.floor(flags)):
+        raise ValueError(f"state block_flags must be FLAG_* bits (0 to 255), got {flags:g}")
 
 
-def _initial_state() -> np.ndarray:
-    s = np.zeros(L.NSTATE)
-    s[L.S_Q] = 1.0
-    s[L.S_DTC] = -1.0
-    s[L.S_T] = 0.0
-    return s
+def _initial_filter() -> np.ndarray:
+    f = np.zeros(1, L.FILTER_DTYPE)
+    f[0]["state"]["quat"][0] = 1.0
+    f[0]["cache"]["dt"] = -1.0
+    return f

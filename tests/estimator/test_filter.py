@@ -495,23 +495,25 @@ def test_synthetic_magnetic_disturbance_every_interval_held(seed):
             assert np.abs(h[after] - h[i0]).max() < 2.0, (seed, a, b)
 
 
-@pytest.mark.parametrize(("version", "end"), [(2, "S_MDLP"), (3, "S_KV")])
+@pytest.mark.parametrize(
+    ("version", "end"), [(2, "mag_innovation_lowpass_rad"), (3, "velocity_prior_factor")]
+)
 def test_older_state_versions_are_migrated(version, end):
     # version 2 (before the magnetometer-consistency slots) and 3 (before the motion-intensity
     # factors) are still restored: the missing slots start from zero
-    from estimator import _layout as L
-    from estimator.filter import state_vector
+    from tests.estimator.v5_layout import v5_offset, v5_vector
 
     t = np.arange(400) / 100.0
     sig = simulate(np.zeros((t.size, 3)), t, seed=5)
     f = OrientationFilter()
     f.update(t[:200], sig["gyr"][:200], sig["acc"][:200], sig["mag"][:200])
     st = f.state
-    vec = state_vector(st["fields"])
+    vec = v5_vector(st["fields"])
+    cut, cov = v5_offset(end), v5_offset("covariance")
     old = {
         "version": version,
         "params": {k: v for k, v in st["params"].items() if not k.startswith("motion_adapt")},
-        "vector": [float(v) for v in np.concatenate([vec[: getattr(L, end)], vec[L.S_P :]])],
+        "vector": [float(v) for v in np.concatenate([vec[:cut], vec[cov:]])],
     }
     g = OrientationFilter.from_state(old)
     np.testing.assert_allclose(g.covariance, f.covariance)
@@ -591,8 +593,6 @@ def test_predict_ahead_holds_the_last_rate_over_a_skipped_gyro_sample():
 def test_motion_adaptation_recovers_after_a_violent_push():
     """A 2 s, 3 g horizontal shove out 6 m and back: the priors widen during it, never beyond
     motion_adapt_max, and are back within a few time constants after, not minutes."""
-    from estimator import _layout as L
-
     rate = 200.0
     t = np.arange(int(60 * rate)) / rate
     acc = np.tile([0.0, 0.0, G], (t.size, 1))
@@ -600,11 +600,15 @@ def test_motion_adaptation_recovers_after_a_violent_push():
     acc[push, 0] += 3.0 * G * np.cos(np.pi * (t[push] - 20.0))  # x = 6 m (1 - cos(πt)) / 2
     f = OrientationFilter()
     f.update(t[t < 22.5], np.zeros((int((t < 22.5).sum()), 3)), acc[t < 22.5])
-    assert f._s[L.S_KP] > 1.0 or f._s[L.S_KV] > 1.0  # widened during the push
-    assert max(f._s[L.S_KP], f._s[L.S_KV]) <= f.params.motion_adapt_max
+    fields = f.state["fields"]
+    kp, kv = fields["position_prior_factor"], fields["velocity_prior_factor"]
+    assert kp > 1.0 or kv > 1.0  # widened during the push
+    assert max(kp, kv) <= f.params.motion_adapt_max
     rest = t >= 22.5
     f.update(t[rest], np.zeros((int(rest.sum()), 3)), acc[rest])
-    assert f._s[L.S_KP] <= 1.0 and f._s[L.S_KV] <= 1.0  # 37 s (7 time constants) later
+    fields = f.state["fields"]
+    kp, kv = fields["position_prior_factor"], fields["velocity_prior_factor"]
+    assert kp <= 1.0 and kv <= 1.0  # 37 s (7 time constants) later
 
 
 @pytest.mark.parametrize("offline", [False, True])

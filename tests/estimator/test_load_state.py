@@ -3,7 +3,6 @@ can produce (each refusal names what is wrong); the filter is unchanged after a 
 
 from __future__ import annotations
 
-import itertools
 import json
 from pathlib import Path
 
@@ -84,15 +83,38 @@ def test_a_state_no_run_can_produce_is_refused_by_name(saved_states, name):
     assert f.state == before
 
 
-def test_the_fields_tile_the_state_vector_once():
-    # every slot constant has a name (an unnamed one would be absorbed into its neighbour)
-    assert {k for k in vars(L) if k.startswith("S_")} == set(L.STATE_NAMES)
-    slots = sorted(L.STATE_FIELDS.values())
-    assert slots[0][0] == 0
-    for (at, n), (nxt, _) in itertools.pairwise(slots):
-        assert at + n == nxt
-    assert slots[-1][0] + slots[-1][1] == L.NSTATE
-    assert L.STATE_FIELDS["covariance"] == (L.S_P, L.NX * L.NX)
+def test_the_field_list_names_every_field_of_the_record_once():
+    # the kernel's record and the saved form come from the one list: nothing unnamed, nothing
+    # twice, and every saved field was in version 5's vector with the same width (so that an old
+    # vector migrates onto all of them)
+    kernel_names = [(f[0], f[1]) for f in L.FIELDS]
+    assert len(set(kernel_names)) == len(kernel_names)
+    assert sorted(kernel_names) == sorted(
+        (sec, name) for sec in L.FILTER_DTYPE.names for name in L.FILTER_DTYPE[sec].names
+    )
+    saved = [f[2] for f in L.FIELDS if f[2] is not None]
+    assert len(set(saved)) == len(saved) == len(L.SAVED)
+    widths = {name: int(np.prod(shape, dtype=int)) for name, (_, _, shape) in L.SAVED.items()}
+    assert widths == dict(L.V5_LAYOUT)
+    assert sum(widths.values()) == L.V5_LENGTH
+    assert {f[0] for f in L.FIELDS if f[2] is None} == {"work"}  # scratch is not saved
+
+
+def test_counts_and_flags_are_integers(saved_states):
+    kinds = {name: L.FILTER_DTYPE[sec][kname].kind for name, (sec, kname, _) in L.SAVED.items()}
+    counts = {"skipped_gyr", "skipped_acc", "skipped_mag", "gaps", "relevels", "block_flags"}
+    counts |= {"block_rest_gyr_count", "block_acc_count", "block_mag_count"}
+    flags = {"initialised", "heading_from_mag", "at_rest", "rest_lowpass_seeded"}
+    flags |= {"mag_disturbed", "block_quiet_beyond_bound"}
+    assert {k for k, v in kinds.items() if v == "i"} == counts
+    assert {k for k, v in kinds.items() if v == "b"} == flags
+    for st in saved_states:
+        for name in counts | flags:
+            assert type(st["fields"][name]) is int, name
+        for name in flags:
+            assert st["fields"][name] in (0, 1), name
+    assert any(st["fields"]["block_acc_count"] > 0 for st in saved_states)
+    assert any(st["fields"]["at_rest"] == 1 for st in saved_states)
 
 
 DATA = Path(__file__).parent / "data"

@@ -126,17 +126,18 @@ def test_state_of_version_4_migrates():
     f = OrientationFilter()
     f.update(rec.t[:500], rec.gyr[:500], rec.acc[:500])
     from estimator import _layout as L
-    from estimator.filter import state_vector
+    from tests.estimator.v5_layout import v5_offset, v5_vector
 
     state = f.state
-    vec = [float(v) for v in state_vector(state["fields"])]
-    # a version-4 vector: no slots STATE_SLOTS_V5 before the covariance
-    old = {"params": state["params"], "version": 4, "vector": vec[: L.S_BCLIP_T] + vec[L.S_P :]}
+    vec = [float(v) for v in v5_vector(state["fields"])]
+    # a version-4 vector: no slots V5_ADDED before the covariance
+    cut, cov = v5_offset("bias_at_bound_s"), v5_offset("covariance")
+    old = {"params": state["params"], "version": 4, "vector": vec[:cut] + vec[cov:]}
     g = OrientationFilter.from_state(old)
     assert g.counts["relevels"] == 0 and g.counts["bias_at_bound_s"] == 0
     np.testing.assert_array_equal(g.quat, f.quat)
     np.testing.assert_array_equal(g.covariance, f.covariance)
-    assert sum(L.STATE_SLOTS_V5.values()) == L.S_P - L.S_BCLIP_T
+    assert sum(L.V5_ADDED.values()) == cov - cut
 
 
 @pytest.mark.parametrize("acc_mg", [0.1, 0.5, 2.0])
