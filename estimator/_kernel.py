@@ -26,6 +26,7 @@ the per-sample path only integrates and accumulates, which keeps it at a few hun
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit
@@ -905,6 +906,31 @@ def _write_q(out_q, i, q0, q1, q2, q3, st, lead):
 
 # ---- the per-sample update
 
+# the last block's flags that every sample until the next block carries
+_STICKY = FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED | FLAG_BIAS_AT_BOUND
+
+# The rest detector's parameters, read from p once per chunk and passed by value: an array
+# argument of a compiled (not inlined) function is reference-counted around every call
+# (NRT_incref/NRT_decref, atomic), which per sample cost more than the step itself; records,
+# scalars and tuples are not.
+RestParams = namedtuple(
+    "RestParams", "tau noise_tau gyr_th2 acc_th2 noise_factor dir_th min_t bias_max"
+)
+
+
+@kernel
+def rest_params(p):
+    return RestParams(
+        p[P_REST_TAU],
+        p[P_REST_NOISE_TAU],
+        p[P_REST_GYR_TH] ** 2,
+        p[P_REST_ACC_TH] ** 2,
+        p[P_REST_NOISE_FACTOR],
+        p[P_REST_DIR_TH],
+        p[P_REST_MIN_T],
+        p[P_BIAS_MAX],
+    )
+
 
 @kernel
 def run(p, f, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
@@ -917,332 +943,380 @@ def run(p, f, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
     If want_rec (the smoother), one record per block goes to rec (rows of rec_size(nx)); rec_n
     (int64, 3) holds the number written, a pending chain cut, and the first sample whose heading
     came from the magnetometer (min with what it holds). The causal path passes a dummy.
+    The nominal attitude is carried in q0..q3 (and its matrix r) between the block updates.
     """
-    out_q, out_b, out_std, out_cov, out_rest, out_flags = out
     st = f[0].state  # records: references into f, so writes land there
     blk = f[0].block
     cache = f[0].cache
-    x = f[0].work.x
-    h = f[0].work.h
-    n = t.shape[0]
+    out_q, out_b, out_std, out_cov, out_rest, out_flags = out
     grange = p[P_GYR_RANGE]
     arange = p[P_ACC_RANGE]
     period = p[P_UPDATE_PERIOD]
     max_gap = p[P_MAX_GAP]
-    tau_rest = p[P_REST_TAU]
-    th_g2 = p[P_REST_GYR_TH] ** 2
-    th_a2 = p[P_REST_ACC_TH] ** 2
-    bmax = p[P_BIAS_MAX]
+    rp = rest_params(p)
     lead = p[P_PREDICT_AHEAD]
     cv = tilt_consider_var(p)
     ch = heading_consider_var(p)
-    q0 = st.quat[0]
-    q1 = st.quat[1]
-    q2 = st.quat[2]
-    q3 = st.quat[3]
+    q0, q1, q2, q3 = st.quat[0], st.quat[1], st.quat[2], st.quat[3]
     r = qrotmat(q0, q1, q2, q3)
-    for i in range(n):
-        ti = t[i]
-        gx = gyr[i, 0]
-        gy = gyr[i, 1]
-        gz = gyr[i, 2]
-        fx = acc[i, 0]
-        fy = acc[i, 1]
-        fz = acc[i, 2]
-        flags = 0
-        # x − x == 0 is False for NaN and ±inf
-        g_ok = (
-            gx - gx == 0.0
-            and gy - gy == 0.0
-            and gz - gz == 0.0
-            and abs(gx) < grange
-            and abs(gy) < grange
-            and abs(gz) < grange
+    for i in range(t.shape[0]):
+        gx, gy, gz = gyr[i, 0], gyr[i, 1], gyr[i, 2]
+        fx, fy, fz = acc[i, 0], acc[i, 1], acc[i, 2]
+        mx, my, mz = (mag[i, 0], mag[i, 1], mag[i, 2]) if has_mag else (0.0, 0.0, 0.0)
+        g_ok, a_ok, m_ok, flags = _check(
+            st, grange, arange, gx, gy, gz, fx, fy, fz, has_mag, mx, my, mz
         )
-        a_ok = (
-            fx - fx == 0.0
-            and fy - fy == 0.0
-            and fz - fz == 0.0
-            and abs(fx) < arange
-            and abs(fy) < arange
-            and abs(fz) < arange
-            and (fx != 0.0 or fy != 0.0 or fz != 0.0)
-        )
-        m_ok = False
-        mx = 0.0
-        my = 0.0
-        mz = 0.0
-        if has_mag:
-            mx = mag[i, 0]
-            my = mag[i, 1]
-            mz = mag[i, 2]
-            m_ok = (
-                mx - mx == 0.0
-                and my - my == 0.0
-                and mz - mz == 0.0
-                and (mx != 0.0 or my != 0.0 or mz != 0.0)
-            )
-            if not m_ok:
-                st.skipped_mag += 1
-                flags |= FLAG_SKIPPED
-        if g_ok:
-            # the output prediction's rate: held over skipped samples
-            st.last_good_gyr[0] = gx
-            st.last_good_gyr[1] = gy
-            st.last_good_gyr[2] = gz
-        else:
-            st.skipped_gyr += 1
-            flags |= FLAG_SKIPPED
-        if not a_ok:
-            st.skipped_acc += 1
-            flags |= FLAG_SKIPPED
-
         if not st.initialised:
             if a_ok:
-                qq = tilt_quat(fx, fy, fz)
-                heading = False
-                if m_ok:
-                    qq = _heading_from_mag(qq[0], qq[1], qq[2], qq[3], mx, my, mz)
-                    heading = True
-                q0, q1, q2, q3 = qnormalize(qq[0], qq[1], qq[2], qq[3])
-                st.initialised = True
-                st.heading_from_mag = heading
-                if heading:
-                    rec_n[2] = min(rec_n[2], i)
-                st.time = ti
-                _init_covariance(st, p, heading)
-                _reset_block(blk)
-                st.velocity[0] = 0.0
-                st.velocity[1] = 0.0
-                st.position[0] = 0.0
-                st.position[1] = 0.0
-                st.quat[0] = q0
-                st.quat[1] = q1
-                st.quat[2] = q2
-                st.quat[3] = q3
-                _store_std(st, p)
+                q0, q1, q2, q3 = _start(st, blk, p, t[i], fx, fy, fz, m_ok, mx, my, mz, i, rec_n)
                 r = qrotmat(q0, q1, q2, q3)
-                st.world_force[0] = r[0] * fx + r[1] * fy + r[2] * fz
-                st.world_force[1] = r[3] * fx + r[4] * fy + r[5] * fz
-                st.world_force[2] = r[6] * fx + r[7] * fy + r[8] * fz
-                for k in range(3):
-                    out_b[i, k] = st.gyro_bias[k]
-                    out_std[i, k] = st.attitude_std[k]
-                _write_cov(out_cov, i, st, cv, ch)
-                _write_q(out_q, i, q0, q1, q2, q3, st, lead)
                 if want_rec:
                     _rec_start(st, p, rec, rec_n, i)
+                _output(out_q, out_b, out_std, out_cov, i, st, q0, q1, q2, q3, lead, cv, ch)
             else:
-                for k in range(4):
-                    out_q[i, k] = np.nan
-                for k in range(3):
-                    out_b[i, k] = st.gyro_bias[k]
-                    out_std[i, k] = np.nan
-                for k in range(6):
-                    out_cov[i, k] = np.nan
+                _output_none(out_q, out_b, out_std, out_cov, i, st)
             out_rest[i] = False
             out_flags[i] = flags
             continue
-
         if has_mag and m_ok and not st.heading_from_mag:
             q0, q1, q2, q3 = _heading_start(st, p, q0, q1, q2, q3, mx, my, mz, i, rec_n)
             r = qrotmat(q0, q1, q2, q3)
-
-        dt = ti - st.time
-        st.time = ti
-        if not dt > 0.0:
-            dt = 0.0
+        dt = _advance_time(st, t[i])
+        dt_int = dt  # the time integrated: none across a gap
         if dt > max_gap:
             _gap(st, p, dt, rec_n)
             flags |= FLAG_GAP
             dt_int = 0.0
-        else:
-            dt_int = dt
         if dt_int > 0.0:
             if g_ok:
-                wx = gx - st.gyro_bias[0]
-                wy = gy - st.gyro_bias[1]
-                wz = gz - st.gyro_bias[2]
-                rx = wx * dt_int
-                ry = wy * dt_int
-                rz = wz * dt_int
-                dq0, dq1, dq2, dq3, th = qexp(rx, ry, rz)
-                # ∫ R dt over the step = R J_l(r) dt, J_l = (1 − b θ²) I + a [r]x + b r r^T
-                ca, cb = jl_coeffs(th)
-                c0 = (1.0 - cb * th * th) * dt_int
-                ca *= dt_int
-                cb *= dt_int
-                for row in range(3):
-                    r0 = r[3 * row]
-                    r1 = r[3 * row + 1]
-                    r2 = r[3 * row + 2]
-                    # row of R [r]x is (row × r); row of R r r^T is (row·r) r^T
-                    dot = r0 * rx + r1 * ry + r2 * rz
-                    blk.int_r[row, 0] += c0 * r0 + ca * (r1 * rz - r2 * ry) + cb * dot * rx
-                    blk.int_r[row, 1] += c0 * r1 + ca * (r2 * rx - r0 * rz) + cb * dot * ry
-                    blk.int_r[row, 2] += c0 * r2 + ca * (r0 * ry - r1 * rx) + cb * dot * rz
-                q0, q1, q2, q3 = qmul(q0, q1, q2, q3, dq0, dq1, dq2, dq3)
-                q0, q1, q2, q3 = qrenorm(q0, q1, q2, q3)
-                blk.turned += th
-                blk.turned_sq += (wx * wx + wy * wy + wz * wz) * dt_int
+                q0, q1, q2, q3 = _integrate_gyro(st, blk, r, q0, q1, q2, q3, gx, gy, gz, dt_int)
                 r = qrotmat(q0, q1, q2, q3)
             else:
-                # unknown rotation over this step: treat it like a short gap (orientation held)
-                gv = (p[P_GAP_RATE_STD] * dt_int) ** 2
-                for k in range(3):
-                    st.P[k, k] += gv
-                if want_rec and rec_n[0] < rec.shape[0]:
-                    rec[rec_n[0], R_GINFL] += gv
-                for a in range(3):
-                    for b in range(3):
-                        blk.int_r[a, b] += r[3 * a + b] * dt_int
-            blk.time_s += dt_int
-            if a_ok:
-                cx = fx - st.acc_bias[0]
-                cy = fy - st.acc_bias[1]
-                cz = fz - st.acc_bias[2]
-                aw0 = r[0] * cx + r[1] * cy + r[2] * cz
-                aw1 = r[3] * cx + r[4] * cy + r[5] * cz
-                aw2 = r[6] * cx + r[7] * cy + r[8] * cz
-                st.world_force[0] = aw0
-                st.world_force[1] = aw1
-                st.world_force[2] = aw2
-                blk.acc_count += 1
-            # block ∬ R f dt² with the specific force held over the step (as for ∫ R f dt)
-            hd = 0.5 * dt_int * dt_int
-            blk.int2_rf[0] += blk.int_rf[0] * dt_int + st.world_force[0] * hd
-            blk.int2_rf[1] += blk.int_rf[1] * dt_int + st.world_force[1] * hd
-            blk.int2_rf[2] += blk.int_rf[2] * dt_int + st.world_force[2] * hd
-            blk.int_rf[0] += st.world_force[0] * dt_int
-            blk.int_rf[1] += st.world_force[1] * dt_int
-            blk.int_rf[2] += st.world_force[2] * dt_int
-        # --- rest detection: deviations from 1st-order low-passes (exact for any dt)
+                _hold_attitude(st, blk, p, r, dt_int, rec, rec_n, want_rec)
+            _integrate_force(st, blk, r, fx, fy, fz, a_ok, dt_int)
         if g_ok and a_ok:
-            if not st.rest_lowpass_seeded:
-                for k in range(3):
-                    st.rest_gyr_lowpass[k] = gyr[i, k]
-                    st.rest_acc_lowpass[k] = acc[i, k]
-                    st.prev_gyr[k] = gyr[i, k]
-                    st.prev_acc[k] = acc[i, k]
-                    st.rest_acc_anchor[k] = acc[i, k]
-                st.rest_anchor_s = 0.0
-                st.rest_lowpass_seeded = True
-            if dt != cache.dt:
-                cache.dt = dt
-                cache.rest_alpha = 1.0 - math.exp(-dt / tau_rest)
-                cache.noise_alpha = 1.0 - math.exp(-dt / p[P_REST_NOISE_TAU])
-            # white-noise variance from successive differences (var(x_k − x_{k−1}) = 2σ² for white
-            # noise; smooth motion adds only its rate of change × dt, tiny at IMU rates)
-            an = cache.noise_alpha
-            d2 = (
-                (gx - st.prev_gyr[0]) ** 2 + (gy - st.prev_gyr[1]) ** 2 + (gz - st.prev_gyr[2]) ** 2
-            )
-            st.gyr_noise_var += an * (0.5 * d2 - st.gyr_noise_var)
-            d2 = (
-                (fx - st.prev_acc[0]) ** 2 + (fy - st.prev_acc[1]) ** 2 + (fz - st.prev_acc[2]) ** 2
-            )
-            st.acc_noise_var += an * (0.5 * d2 - st.acc_noise_var)
-            st.prev_gyr[0] = gx
-            st.prev_gyr[1] = gy
-            st.prev_gyr[2] = gz
-            st.prev_acc[0] = fx
-            st.prev_acc[1] = fy
-            st.prev_acc[2] = fz
-            kn = p[P_REST_NOISE_FACTOR]
-            thg = max(th_g2, kn * st.gyr_noise_var)
-            tha = max(th_a2, kn * st.acc_noise_var)
-            al = cache.rest_alpha
-            l0 = st.rest_gyr_lowpass[0] + al * (gx - st.rest_gyr_lowpass[0])
-            l1 = st.rest_gyr_lowpass[1] + al * (gy - st.rest_gyr_lowpass[1])
-            l2 = st.rest_gyr_lowpass[2] + al * (gz - st.rest_gyr_lowpass[2])
-            st.rest_gyr_lowpass[0] = l0
-            st.rest_gyr_lowpass[1] = l1
-            st.rest_gyr_lowpass[2] = l2
-            dg = (gx - l0) ** 2 + (gy - l1) ** 2 + (gz - l2) ** 2
-            m0 = st.rest_acc_lowpass[0] + al * (fx - st.rest_acc_lowpass[0])
-            m1 = st.rest_acc_lowpass[1] + al * (fy - st.rest_acc_lowpass[1])
-            m2 = st.rest_acc_lowpass[2] + al * (fz - st.rest_acc_lowpass[2])
-            st.rest_acc_lowpass[0] = m0
-            st.rest_acc_lowpass[1] = m1
-            st.rest_acc_lowpass[2] = m2
-            da = (fx - m0) ** 2 + (fy - m1) ** 2 + (fz - m2) ** 2
-            quiet = dg < thg and da < tha
-            if not quiet:
-                st.rest_quiet_s = 0.0
-                st.at_rest = False
-                st.rest_anchor_s = 0.0
-            else:
-                # dt_int, not dt: the time across a gap was not seen to be still
-                st.rest_quiet_s += dt_int
-                # still also means the accelerometer's direction holds (a slow turn about a
-                # horizontal axis is quiet but not still): against an anchor, within a threshold
-                # raised to what the low-pass's noise explains (its variance ≈ σ² α/(2 − α))
-                dd = (
-                    (m0 - st.rest_acc_anchor[0]) ** 2
-                    + (m1 - st.rest_acc_anchor[1]) ** 2
-                    + (m2 - st.rest_acc_anchor[2]) ** 2
-                )
-                thd = (p[P_REST_DIR_TH] * math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)) ** 2
-                thd = max(thd, kn * st.acc_noise_var * al / (2.0 - al))
-                if st.rest_anchor_s == 0.0 or dd > thd:
-                    st.rest_acc_anchor[0] = m0
-                    st.rest_acc_anchor[1] = m1
-                    st.rest_acc_anchor[2] = m2
-                    st.rest_anchor_s = 1e-9  # anchored now
-                    st.at_rest = False
-                else:
-                    st.rest_anchor_s += dt_int
-                still = st.rest_quiet_s >= p[P_REST_MIN_T] and st.rest_anchor_s >= p[P_REST_MIN_T]
-                if abs(l0) > bmax or abs(l1) > bmax or abs(l2) > bmax:
-                    # still, but reading a rate beyond the bias bound: not used as rest
-                    st.at_rest = False
-                    if still:
-                        blk.quiet_beyond_bound = True
-                elif still:
-                    st.at_rest = True
-            if st.at_rest:
-                blk.rest_gyr_sum[0] += gx
-                blk.rest_gyr_sum[1] += gy
-                blk.rest_gyr_sum[2] += gz
-                blk.rest_gyr_count += 1
-                blk.rest_gyr_s += dt_int
-        # --- magnetometer in the world frame
+            _detect_rest(st, blk, cache, rp, gx, gy, gz, fx, fy, fz, dt, dt_int)
         if m_ok:
-            blk.mag_sum[0] += r[0] * mx + r[1] * my + r[2] * mz
-            blk.mag_sum[1] += r[3] * mx + r[4] * my + r[5] * mz
-            blk.mag_sum[2] += r[6] * mx + r[7] * my + r[8] * mz
-            blk.mag_count += 1
-        # --- block end: covariance work and corrections
+            _accumulate_mag(blk, r, mx, my, mz)
         if blk.time_s >= period:
-            st.quat[0] = q0
-            st.quat[1] = q1
-            st.quat[2] = q2
-            st.quat[3] = q3
-            _block_update(st, blk, cache, p, x, h, rec, rec_n, want_rec, i)
-            q0 = st.quat[0]
-            q1 = st.quat[1]
-            q2 = st.quat[2]
-            q3 = st.quat[3]
+            q0, q1, q2, q3 = _end_block(
+                st, blk, cache, p, f, q0, q1, q2, q3, rec, rec_n, want_rec, i
+            )
             r = qrotmat(q0, q1, q2, q3)
             flags |= st.last_flags
         else:
-            flags |= st.last_flags & (
-                FLAG_MAG_REJECTED | FLAG_MAG_DISTURBED | FLAG_ACC_REJECTED | FLAG_BIAS_AT_BOUND
-            )
-        _write_q(out_q, i, q0, q1, q2, q3, st, lead)
-        out_b[i, 0] = st.gyro_bias[0]
-        out_b[i, 1] = st.gyro_bias[1]
-        out_b[i, 2] = st.gyro_bias[2]
-        out_std[i, 0] = st.attitude_std[0]
-        out_std[i, 1] = st.attitude_std[1]
-        out_std[i, 2] = st.attitude_std[2]
-        _write_cov(out_cov, i, st, cv, ch)
+            flags |= st.last_flags & _STICKY
+        _output(out_q, out_b, out_std, out_cov, i, st, q0, q1, q2, q3, lead, cv, ch)
         out_rest[i] = st.at_rest
         out_flags[i] = flags
+    _store_q(st, q0, q1, q2, q3)
+
+
+@kernel(inline="always")
+def _check(st, grange, arange, gx, gy, gz, fx, fy, fz, has_mag, mx, my, mz):
+    """Which of the sample's gyro, acc and mag readings are usable (finite, within range, not
+    all zero): counts the skipped ones and holds the last good gyro. Returns (g_ok, a_ok, m_ok,
+    flags). grange, arange: the gyro's and accelerometer's range (rad/s, m/s²)."""
+    flags = 0
+    # x − x == 0 is False for NaN and ±inf
+    g_ok = (
+        gx - gx == 0.0
+        and gy - gy == 0.0
+        and gz - gz == 0.0
+        and abs(gx) < grange
+        and abs(gy) < grange
+        and abs(gz) < grange
+    )
+    a_ok = (
+        fx - fx == 0.0
+        and fy - fy == 0.0
+        and fz - fz == 0.0
+        and abs(fx) < arange
+        and abs(fy) < arange
+        and abs(fz) < arange
+        and (fx != 0.0 or fy != 0.0 or fz != 0.0)
+    )
+    m_ok = False
+    if has_mag:
+        m_ok = (
+            mx - mx == 0.0
+            and my - my == 0.0
+            and mz - mz == 0.0
+            and (mx != 0.0 or my != 0.0 or mz != 0.0)
+        )
+        if not m_ok:
+            st.skipped_mag += 1
+            flags |= FLAG_SKIPPED
+    if g_ok:
+        # the output prediction's rate: held over skipped samples
+        st.last_good_gyr[0] = gx
+        st.last_good_gyr[1] = gy
+        st.last_good_gyr[2] = gz
+    else:
+        st.skipped_gyr += 1
+        flags |= FLAG_SKIPPED
+    if not a_ok:
+        st.skipped_acc += 1
+        flags |= FLAG_SKIPPED
+    return g_ok, a_ok, m_ok, flags
+
+
+@kernel
+def _start(st, blk, p, ti, fx, fy, fz, m_ok, mx, my, mz, i, rec_n):
+    """The first usable accelerometer sample: the tilt from it, the heading from the
+    magnetometer if it has a sample too (else zero), the initial covariance. Returns q."""
+    qq = tilt_quat(fx, fy, fz)
+    heading = False
+    if m_ok:
+        qq = _heading_from_mag(qq[0], qq[1], qq[2], qq[3], mx, my, mz)
+        heading = True
+    q0, q1, q2, q3 = qnormalize(qq[0], qq[1], qq[2], qq[3])
+    st.initialised = True
+    st.heading_from_mag = heading
+    if heading:
+        rec_n[2] = min(rec_n[2], i)
+    st.time = ti
+    _init_covariance(st, p, heading)
+    _reset_block(blk)
+    st.velocity[0] = 0.0
+    st.velocity[1] = 0.0
+    st.position[0] = 0.0
+    st.position[1] = 0.0
+    _store_q(st, q0, q1, q2, q3)
+    _store_std(st, p)
+    r = qrotmat(q0, q1, q2, q3)
+    st.world_force[0] = r[0] * fx + r[1] * fy + r[2] * fz
+    st.world_force[1] = r[3] * fx + r[4] * fy + r[5] * fz
+    st.world_force[2] = r[6] * fx + r[7] * fy + r[8] * fz
+    return q0, q1, q2, q3
+
+
+@kernel(inline="always")
+def _advance_time(st, ti):
+    """dt since the last sample, s (0 for a repeated stamp); the state's time moves to ti."""
+    dt = ti - st.time
+    st.time = ti
+    if not dt > 0.0:
+        dt = 0.0
+    return dt
+
+
+@kernel(inline="always")
+def _integrate_gyro(st, blk, r, q0, q1, q2, q3, gx, gy, gz, dt):
+    """q ← q ⊗ Exp((ω − b) dt), with the block's ∫R dt and angles turned. Returns q."""
+    wx = gx - st.gyro_bias[0]
+    wy = gy - st.gyro_bias[1]
+    wz = gz - st.gyro_bias[2]
+    rx = wx * dt
+    ry = wy * dt
+    rz = wz * dt
+    dq0, dq1, dq2, dq3, th = qexp(rx, ry, rz)
+    # ∫ R dt over the step = R J_l(r) dt, J_l = (1 − b θ²) I + a [r]x + b r r^T
+    ca, cb = jl_coeffs(th)
+    c0 = (1.0 - cb * th * th) * dt
+    ca *= dt
+    cb *= dt
+    for row in range(3):
+        r0 = r[3 * row]
+        r1 = r[3 * row + 1]
+        r2 = r[3 * row + 2]
+        # row of R [r]x is (row × r); row of R r r^T is (row·r) r^T
+        dot = r0 * rx + r1 * ry + r2 * rz
+        blk.int_r[row, 0] += c0 * r0 + ca * (r1 * rz - r2 * ry) + cb * dot * rx
+        blk.int_r[row, 1] += c0 * r1 + ca * (r2 * rx - r0 * rz) + cb * dot * ry
+        blk.int_r[row, 2] += c0 * r2 + ca * (r0 * ry - r1 * rx) + cb * dot * rz
+    q0, q1, q2, q3 = qmul(q0, q1, q2, q3, dq0, dq1, dq2, dq3)
+    q0, q1, q2, q3 = qrenorm(q0, q1, q2, q3)
+    blk.turned += th
+    blk.turned_sq += (wx * wx + wy * wy + wz * wz) * dt
+    return q0, q1, q2, q3
+
+
+@kernel
+def _hold_attitude(st, blk, p, r, dt, rec, rec_n, want_rec):
+    """An unusable gyro sample: the rotation over this step is unknown, so it is treated like a
+    short gap (orientation held, attitude variance widened)."""
+    gv = (p[P_GAP_RATE_STD] * dt) ** 2
+    for k in range(3):
+        st.P[k, k] += gv
+    if want_rec and rec_n[0] < rec.shape[0]:
+        rec[rec_n[0], R_GINFL] += gv
+    for a in range(3):
+        for b in range(3):
+            blk.int_r[a, b] += r[3 * a + b] * dt
+
+
+@kernel(inline="always")
+def _integrate_force(st, blk, r, fx, fy, fz, a_ok, dt):
+    """The block's time and its ∫R f dt and ∬R f dt², the world specific force held over an
+    unusable accelerometer sample."""
+    blk.time_s += dt
+    if a_ok:
+        cx = fx - st.acc_bias[0]
+        cy = fy - st.acc_bias[1]
+        cz = fz - st.acc_bias[2]
+        aw0 = r[0] * cx + r[1] * cy + r[2] * cz
+        aw1 = r[3] * cx + r[4] * cy + r[5] * cz
+        aw2 = r[6] * cx + r[7] * cy + r[8] * cz
+        st.world_force[0] = aw0
+        st.world_force[1] = aw1
+        st.world_force[2] = aw2
+        blk.acc_count += 1
+    # block ∬ R f dt² with the specific force held over the step (as for ∫ R f dt)
+    hd = 0.5 * dt * dt
+    blk.int2_rf[0] += blk.int_rf[0] * dt + st.world_force[0] * hd
+    blk.int2_rf[1] += blk.int_rf[1] * dt + st.world_force[1] * hd
+    blk.int2_rf[2] += blk.int_rf[2] * dt + st.world_force[2] * hd
+    blk.int_rf[0] += st.world_force[0] * dt
+    blk.int_rf[1] += st.world_force[1] * dt
+    blk.int_rf[2] += st.world_force[2] * dt
+
+
+@kernel(inline="always")
+def _detect_rest(st, blk, cache, rp, gx, gy, gz, fx, fy, fz, dt, dt_int):
+    """Rest detection: deviations from 1st-order low-passes (exact for any dt), thresholds
+    raised to the measured noise; at rest the gyro is summed for the block's bias update.
+    dt_int, not dt, counts as time spent still: the time across a gap was not seen.
+    rp: `RestParams`."""
+    if not st.rest_lowpass_seeded:
+        _set3(st.rest_gyr_lowpass, gx, gy, gz)
+        _set3(st.rest_acc_lowpass, fx, fy, fz)
+        _set3(st.prev_gyr, gx, gy, gz)
+        _set3(st.prev_acc, fx, fy, fz)
+        _set3(st.rest_acc_anchor, fx, fy, fz)
+        st.rest_anchor_s = 0.0
+        st.rest_lowpass_seeded = True
+    if dt != cache.dt:
+        cache.dt = dt
+        cache.rest_alpha = 1.0 - math.exp(-dt / rp.tau)
+        cache.noise_alpha = 1.0 - math.exp(-dt / rp.noise_tau)
+    # white-noise variance from successive differences (var(x_k − x_{k−1}) = 2σ² for white
+    # noise; smooth motion adds only its rate of change × dt, tiny at IMU rates)
+    an = cache.noise_alpha
+    d2 = (gx - st.prev_gyr[0]) ** 2 + (gy - st.prev_gyr[1]) ** 2 + (gz - st.prev_gyr[2]) ** 2
+    st.gyr_noise_var += an * (0.5 * d2 - st.gyr_noise_var)
+    d2 = (fx - st.prev_acc[0]) ** 2 + (fy - st.prev_acc[1]) ** 2 + (fz - st.prev_acc[2]) ** 2
+    st.acc_noise_var += an * (0.5 * d2 - st.acc_noise_var)
+    st.prev_gyr[0] = gx
+    st.prev_gyr[1] = gy
+    st.prev_gyr[2] = gz
+    st.prev_acc[0] = fx
+    st.prev_acc[1] = fy
+    st.prev_acc[2] = fz
+    kn = rp.noise_factor
+    thg = max(rp.gyr_th2, kn * st.gyr_noise_var)
+    tha = max(rp.acc_th2, kn * st.acc_noise_var)
+    al = cache.rest_alpha
+    l0 = st.rest_gyr_lowpass[0] + al * (gx - st.rest_gyr_lowpass[0])
+    l1 = st.rest_gyr_lowpass[1] + al * (gy - st.rest_gyr_lowpass[1])
+    l2 = st.rest_gyr_lowpass[2] + al * (gz - st.rest_gyr_lowpass[2])
+    st.rest_gyr_lowpass[0] = l0
+    st.rest_gyr_lowpass[1] = l1
+    st.rest_gyr_lowpass[2] = l2
+    dg = (gx - l0) ** 2 + (gy - l1) ** 2 + (gz - l2) ** 2
+    m0 = st.rest_acc_lowpass[0] + al * (fx - st.rest_acc_lowpass[0])
+    m1 = st.rest_acc_lowpass[1] + al * (fy - st.rest_acc_lowpass[1])
+    m2 = st.rest_acc_lowpass[2] + al * (fz - st.rest_acc_lowpass[2])
+    st.rest_acc_lowpass[0] = m0
+    st.rest_acc_lowpass[1] = m1
+    st.rest_acc_lowpass[2] = m2
+    da = (fx - m0) ** 2 + (fy - m1) ** 2 + (fz - m2) ** 2
+    quiet = dg < thg and da < tha
+    if not quiet:
+        st.rest_quiet_s = 0.0
+        st.at_rest = False
+        st.rest_anchor_s = 0.0
+    else:
+        # dt_int, not dt: the time across a gap was not seen to be still
+        st.rest_quiet_s += dt_int
+        # still also means the accelerometer's direction holds (a slow turn about a
+        # horizontal axis is quiet but not still): against an anchor, within a threshold
+        # raised to what the low-pass's noise explains (its variance ≈ σ² α/(2 − α))
+        dd = (
+            (m0 - st.rest_acc_anchor[0]) ** 2
+            + (m1 - st.rest_acc_anchor[1]) ** 2
+            + (m2 - st.rest_acc_anchor[2]) ** 2
+        )
+        thd = (rp.dir_th * math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)) ** 2
+        thd = max(thd, kn * st.acc_noise_var * al / (2.0 - al))
+        if st.rest_anchor_s == 0.0 or dd > thd:
+            st.rest_acc_anchor[0] = m0
+            st.rest_acc_anchor[1] = m1
+            st.rest_acc_anchor[2] = m2
+            st.rest_anchor_s = 1e-9  # anchored now
+            st.at_rest = False
+        else:
+            st.rest_anchor_s += dt_int
+        still = st.rest_quiet_s >= rp.min_t and st.rest_anchor_s >= rp.min_t
+        bmax = rp.bias_max
+        if abs(l0) > bmax or abs(l1) > bmax or abs(l2) > bmax:
+            # still, but reading a rate beyond the bias bound: not used as rest
+            st.at_rest = False
+            if still:
+                blk.quiet_beyond_bound = True
+        elif still:
+            st.at_rest = True
+    if st.at_rest:
+        blk.rest_gyr_sum[0] += gx
+        blk.rest_gyr_sum[1] += gy
+        blk.rest_gyr_sum[2] += gz
+        blk.rest_gyr_count += 1
+        blk.rest_gyr_s += dt_int
+
+
+@kernel(inline="always")
+def _accumulate_mag(blk, r, mx, my, mz):
+    """The magnetometer sample in the world frame, summed for the block's heading update."""
+    blk.mag_sum[0] += r[0] * mx + r[1] * my + r[2] * mz
+    blk.mag_sum[1] += r[3] * mx + r[4] * my + r[5] * mz
+    blk.mag_sum[2] += r[6] * mx + r[7] * my + r[8] * mz
+    blk.mag_count += 1
+
+
+@kernel
+def _end_block(st, blk, cache, p, f, q0, q1, q2, q3, rec, rec_n, want_rec, i):
+    """The block's time reached update_period_s: its covariance work and corrections
+    (`_block_update`) on the state's q. Returns the corrected q."""
+    _store_q(st, q0, q1, q2, q3)
+    _block_update(st, blk, cache, p, f[0].work.x, f[0].work.h, rec, rec_n, want_rec, i)
+    return st.quat[0], st.quat[1], st.quat[2], st.quat[3]
+
+
+@kernel(inline="always")
+def _set3(v, a, b, c):
+    v[0] = a
+    v[1] = b
+    v[2] = c
+
+
+@kernel(inline="always")
+def _store_q(st, q0, q1, q2, q3):
     st.quat[0] = q0
     st.quat[1] = q1
     st.quat[2] = q2
     st.quat[3] = q3
+
+
+@kernel(inline="always")
+def _output(out_q, out_b, out_std, out_cov, i, st, q0, q1, q2, q3, lead, cv, ch):
+    """Sample i's outputs: q predicted `lead` s ahead, the bias, 1σ and covariance."""
+    _write_q(out_q, i, q0, q1, q2, q3, st, lead)
+    for k in range(3):
+        out_b[i, k] = st.gyro_bias[k]
+        out_std[i, k] = st.attitude_std[k]
+    _write_cov(out_cov, i, st, cv, ch)
+
+
+@kernel(inline="always")
+def _output_none(out_q, out_b, out_std, out_cov, i, st):
+    """Sample i's outputs before the start: no orientation yet (NaN), the bias."""
+    for k in range(4):
+        out_q[i, k] = np.nan
+    for k in range(3):
+        out_b[i, k] = st.gyro_bias[k]
+        out_std[i, k] = np.nan
+    for k in range(6):
+        out_cov[i, k] = np.nan
 
 
 @kernel
