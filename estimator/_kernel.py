@@ -83,6 +83,7 @@ from ._layout import (
     P_REST_ACC_TH,
     P_REST_BIAS_FLOOR,
     P_REST_DIR_TH,
+    P_REST_GATE,
     P_REST_GYR_TH,
     P_REST_MIN_T,
     P_REST_NOISE_FACTOR,
@@ -725,6 +726,23 @@ def _rest_update(s, p, x, h, nx):
     # the block mean's variance per axis: from the noise density, or from the measured
     # per-sample noise (S_GN2 sums three axes) if that is larger
     rb = max(p[P_GYR_NOISE] ** 2 / gt, s[S_GN2] / (3.0 * gn), p[P_REST_BIAS_FLOOR] ** 2)
+    # The detector flags rest from deviations against low-passes, so a motion that starts
+    # smoothly is still "rest" for its first few tenths of a second; that block's mean is then
+    # the bias plus a real rate. With a quiet gyro (rb tiny) the update would take it as the
+    # bias, with a 1σ that the magnetometer needs minutes to undo (industrial grade: 0.1 °/s
+    # on z, heading 4x VQF's). So the block mean is tested against the bias estimate's
+    # variance plus rb (Mahalanobis², 3 dof) and beyond rest_gate down-weighted (Huber-like,
+    # as the gravity priors): a real bias change still gets through, a rotation does not.
+    d2 = 0.0
+    sm = 0.0
+    for k in range(3):
+        sk = s[_pidx(X_B + k, X_B + k)] + rb
+        e = s[S_GS + k] / gn - s[S_B + k]
+        d2 += e * e / sk
+        sm += sk
+    gate = p[P_REST_GATE]
+    if d2 > gate:
+        rb += (d2 / gate - 1.0) * sm / 3.0
     for k in range(3):
         for j in range(nx):
             h[j] = 0.0

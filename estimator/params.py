@@ -277,6 +277,16 @@ class FilterParams:
     rest_bias_floor_rad_s: float = _param(
         0.005 * _DEG, "floor of the zero-rate update's 1σ", _HAND, slot="P_REST_BIAS_FLOOR"
     )
+    rest_gate: float = _param(
+        25.0,
+        "Mahalanobis² (3 dof) of a rest block's mean gyro against the bias estimate beyond "
+        "which the zero-rate update is down-weighted",
+        "statistics (5σ); synthetic robustness sweep (industrial grade)",
+        lo_open=True,
+        slot="P_REST_GATE",
+        doc="The rest detector still says rest in the first tenths of a second of a smoothly "
+        "starting motion; a quiet gyro's zero-rate update would take that rate as bias.",
+    )
     rest_noise_factor: float = _param(
         10.0,
         "the rest thresholds are at least this × the measured white-noise variance",

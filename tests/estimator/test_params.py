@@ -82,8 +82,12 @@ FIXTURE = Path(__file__).parent / "data" / "filter_states_v5.json"
 OLD_NAMES = sorted(json.loads(FIXTURE.read_text())["cases"]["defaults"]["state"]["params"])
 
 
+# numbers declared after the fixture was saved (a state without them loads their default)
+ADDED = {"rest_gate"}
+
+
 def test_every_old_parameter_is_still_a_field_and_the_switches_are_new():
-    assert set(OLD_NAMES) <= set(NAMES) and set(NAMES) - set(OLD_NAMES) == SWITCHES
+    assert set(OLD_NAMES) <= set(NAMES) and set(NAMES) - set(OLD_NAMES) == SWITCHES | ADDED
 
 
 @pytest.mark.parametrize("name", OLD_NAMES)

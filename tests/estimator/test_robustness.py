@@ -168,3 +168,22 @@ def test_a_slow_turn_about_a_horizontal_axis_is_never_rest(acc_mg):
     )
     est = OrientationFilter().update(t, gyr, acc)
     assert not est.rest.any()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_a_motion_that_starts_smoothly_is_not_taken_for_gyro_bias(seed):
+    """A quiet (industrial-grade) gyro at rest, then a motion whose rate ramps up smoothly: the
+    rest detector still says rest for its first tenths of a second, and the zero-rate update must
+    not read that rate as bias (without the rest gate: 0.05-0.17 °/s off on some axis, 1-3x the
+    sensor's whole bias, held for minutes by the quiet gyro's tiny update variance)."""
+    sensor = synthetic.SensorModel().replace(
+        gyro_noise_density_rad_s_sqrt_hz=0.003 * DEG,
+        gyro_bias_sigma_rad_s=0.05 * DEG,
+        gyro_bias_random_walk_rad_s_sqrt_s=2e-6,
+    )
+    rec = synthetic.plan("translation", seed=seed, duration_s=30.0).record(seed=seed, sensor=sensor)
+    est = OrientationFilter().update(rec.t, rec.gyr, rec.acc, rec.mag)
+    moving = (rec.t > 4.0) & (rec.t < 12.0)
+    assert rec.movement[moving].all() and est.rest.any()
+    err = np.abs(est.gyro_bias[moving] - rec.gyro_bias[moving])
+    assert err.max() < 0.03 * DEG
