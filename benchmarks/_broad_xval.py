@@ -55,7 +55,7 @@ GRID: dict[str, tuple[float, ...]] = {
     "rest_acc_th_m_s2": (0.25, 0.5, 1.0),
     "rest_min_time_s": (0.75, 1.5, 3.0),
     # motion prior and gravity gate
-    "velocity_std_m_s": (0.15, 0.3, 0.6),
+    "velocity_std_m_s": (0.075, 0.15, 0.3),
     "position_std_m": (0.15, 0.3, 0.6),
     "acc_gate": (9.0, 25.0, 100.0),
     "gyro_turn_noise_rad_sqrt_rad": (0.001, 0.002, 0.004),

@@ -184,7 +184,9 @@ class FilterParams:
 
     _group("Motion model (what makes gravity observable during motion)")
     velocity_std_m_s: float = _param(
-        0.3, "stationary 1σ of the horizontal velocity (Ornstein-Uhlenbeck prior)", _BROAD,
+        0.15, "stationary 1σ of the horizontal velocity (Ornstein-Uhlenbeck prior)",
+        "BROAD leave-one-group-out cross-validation (`broad.py --xval`: every fold picks 0.15 "
+        "over 0.3; objective 0.862 → 0.853)",
         lo_open=True, slot="P_VEL_STD",
     )  # fmt: skip
     velocity_tau_s: float = _param(
