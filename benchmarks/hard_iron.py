@@ -116,4 +116,5 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))
+    # --markdown PATH writes the table for docs/benchmarks/ (taken out of sys.argv first)
+    raise SystemExit(__import__("_markdown").capture(lambda: main(sys.argv[1:])))

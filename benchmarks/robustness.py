@@ -14,7 +14,7 @@ RMSE, and the table shows ours / VQF with both figures. VQF takes one fixed samp
 
     PYTHONPATH=$PWD python3 benchmarks/robustness.py            # 3 seeds a row, ~2-4 min
     PYTHONPATH=$PWD python3 benchmarks/robustness.py --quick    # 1 seed, 20 s recordings
-    PYTHONPATH=$PWD python3 benchmarks/robustness.py --json out.json --markdown table.md
+    PYTHONPATH=$PWD python3 benchmarks/robustness.py --markdown docs/benchmarks/robustness.md
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks import _markdown
 from drivers.units import G as G0
 from estimator import OrientationFilter, smooth
 from replay import synthetic
@@ -274,7 +275,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seeds", type=int, default=None, help="seeds a row (default 3)")
     parser.add_argument("--rows", default="", help="only rows whose label contains this text")
     parser.add_argument("--json", type=Path, default=None, help="write the results here")
-    parser.add_argument("--markdown", type=Path, default=None, help="write the table here")
+    _markdown.add_option(parser)
     args = parser.parse_args(argv)
 
     from rich.console import Console
@@ -316,7 +317,11 @@ def main(argv: list[str]) -> int:
     if args.json is not None:
         args.json.write_text(json.dumps({"seeds": seeds, "duration_s": duration, "rows": results}))
     if args.markdown is not None:
-        args.markdown.write_text(markdown(results))
+        length = "20 s" if duration else "default-length (60 s)"
+        head = f"*{seeds} seed(s) a row, {length} recordings; ours / VQF (ours° / VQF°), bold: ours loses*"
+        lost_text = f"Ours loses (ratio > 1) in {len(lost)} of {len(results) * len(COLUMNS)} cells"
+        lost_text += ":\n\n" + "\n".join(f"- {line}" for line in lost) if lost else "."
+        _markdown.write(args.markdown, [head + "\n\n" + markdown(results).rstrip(), lost_text])
     return 0
 
 

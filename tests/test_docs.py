@@ -88,6 +88,7 @@ FRESH = {
     "nees.md": ["benchmarks/nees.py", "--seeds", "0", "--duration", "3", "--scenarios", "static"],
     "interpolation.md": ["benchmarks/interpolation.py", "--keys", "200", "--queries", "500",
                          "--smooth-keys", "300", "--repeat", "1"],
+    "robustness.md": ["benchmarks/robustness.py", "--quick", "--rows", "50 Hz"],
 }  # fmt: skip
 
 
