@@ -38,8 +38,9 @@ def smooth(
         gyr: (N, 3) rad/s.
         acc: (N, 3) m/s².
         mag: (N, 3) in any consistent unit, or None.
-        calibration, hard_iron: as `OrientationFilter`'s. Offline the hard iron is estimated
-            over the whole log first and its final value (a constant offset fixed to the
+        calibration: as `OrientationFilter`'s.
+        hard_iron: as `OrientationFilter`'s. Offline the hard iron is estimated over the whole
+            log first and its final value (a constant offset fixed to the
             body) subtracted from every sample.
         **params: `FilterParams` fields.
     """
