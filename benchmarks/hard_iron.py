@@ -99,7 +99,7 @@ def main(argv: list[str]) -> int:
     ratios = [float(r) for r in a.ratios.split(",")]
     print(
         "| scenario | hard iron / Earth | ours ° | ours, estimate off ° | VQF ° | ours/VQF "
-        "| offline ours ° | offline VQF ° | offline ours/VQF | final |h err| µT | max |err|/σ |"
+        "| offline ours ° | offline VQF ° | offline ours/VQF | final ‖h err‖ µT | max per-axis err/σ |"
     )
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for scen in a.scenarios.split(","):

@@ -93,6 +93,10 @@ def _switch(default: bool, meaning: str, chosen: str, *, legacy_off: dict, doc: 
 
 _HAND = "hand-set"  # no measurement behind the value is on record (git history, README)
 _BROAD = "BROAD shared trials"
+# the leave-one-group-out cross-validation (`benchmarks/broad.py --xval`, docs/filter.md)
+_XVAL_NONE = f"{_BROAD}, in-sample; cross-validated: no change supported"
+_XVAL_NEVER = f"{_BROAD}, in-sample; cross-validated: never moved"
+_NOT_XVAL = f"{_BROAD}, in-sample (not cross-validated)"
 
 
 @dataclass(frozen=True)
@@ -121,7 +125,7 @@ class FilterParams:
     gyro_turn_noise_rad_sqrt_rad: float = _param(
         0.002,
         "attitude random walk per √(rad turned), from gyro scale and misalignment errors",
-        _HAND,
+        _XVAL_NEVER,
         slot="P_GYR_SCALE_STD",
         doc="≈ relative error × 1 rad.",
     )
@@ -190,19 +194,19 @@ class FilterParams:
         lo_open=True, slot="P_VEL_STD",
     )  # fmt: skip
     velocity_tau_s: float = _param(
-        0.2, "correlation time of the velocity prior", _BROAD, lo_open=True, slot="P_VEL_TAU"
+        0.2, "correlation time of the velocity prior", _NOT_XVAL, lo_open=True, slot="P_VEL_TAU"
     )
     position_std_m: float = _param(
         0.3,
         "stationary 1σ of the horizontal position about a slowly moving centre (working volume)",
-        f"{_BROAD} (6D 0.734° → 0.710°)",
+        f"{_BROAD} (6D 0.734° → 0.710°); cross-validated: no change supported",
         lo_open=True,
         slot="P_POS_STD",
         doc="A sustained horizontal acceleration then reads as tilt error, not as travel.",
     )
     position_tau_s: float = _param(
         5.0, "correlation time of the position prior (how long the sensor may stay displaced)",
-        _BROAD, lo_open=True, slot="P_POS_TAU",
+        _NOT_XVAL, lo_open=True, slot="P_POS_TAU",
     )  # fmt: skip
     motion_adapt: bool = _switch(
         True,
@@ -217,7 +221,7 @@ class FilterParams:
     motion_adapt_tau_s: float = _param(
         5.0,
         "time constant of the motion-intensity estimate (with motion_adapt)",
-        _BROAD,
+        _NOT_XVAL,
         lo_open=True,
         slot="P_ADAPT_TAU",
         kernel=lambda p: p.motion_adapt_tau_s if p.motion_adapt else 0.0,
@@ -232,7 +236,7 @@ class FilterParams:
     )  # fmt: skip
     acc_gate: float = _param(
         25.0, "Mahalanobis² (2 dof) beyond which the gravity update is down-weighted",
-        "statistics (5σ)", lo_open=True, slot="P_ACC_GATE",
+        "statistics (5σ); BROAD cross-validated: never moved", lo_open=True, slot="P_ACC_GATE",
     )  # fmt: skip
 
     _group("Re-levelling (recovery from a large error)")
@@ -267,14 +271,17 @@ class FilterParams:
     )  # fmt: skip
     rest_gyr_th_rad_s: float = _param(
         2.0 * _DEG, "gyro deviation from its low-pass below which the sensor may be at rest",
-        _HAND, slot="P_REST_GYR_TH",
+        _XVAL_NEVER, slot="P_REST_GYR_TH",
     )  # fmt: skip
     rest_acc_th_m_s2: float = _param(
-        0.5, "accelerometer deviation from its low-pass below which it may be at rest", _HAND,
+        0.5, "accelerometer deviation from its low-pass below which it may be at rest", _XVAL_NEVER,
         slot="P_REST_ACC_TH",
     )  # fmt: skip
     rest_min_time_s: float = _param(
-        1.5, "how long the deviations must stay below the thresholds", _HAND, slot="P_REST_MIN_T"
+        1.5,
+        "how long the deviations must stay below the thresholds",
+        _XVAL_NEVER,
+        slot="P_REST_MIN_T",
     )
     rest_bias_floor_rad_s: float = _param(
         0.005 * _DEG, "floor of the zero-rate update's 1σ", _HAND, slot="P_REST_BIAS_FLOOR"
@@ -314,7 +321,7 @@ class FilterParams:
 
     _group("Magnetometer (heading only)")
     mag_heading_std_rad: float = _param(
-        3.0 * _DEG, "residual heading disturbance (1σ)", _HAND, lo_open=True,
+        3.0 * _DEG, "residual heading disturbance (1σ)", _XVAL_NONE, lo_open=True,
         slot="P_MAG_HEADING_STD",
     )  # fmt: skip
     mag_heading_unmodelled_std_rad: float = _param(
@@ -327,44 +334,45 @@ class FilterParams:
         "Set it from the calibration's residual.",
     )
     mag_corr_time_s: float = _param(
-        2.0, "correlation time of the heading disturbance", _HAND, slot="P_MAG_CORR_T"
+        2.0, "correlation time of the heading disturbance", _XVAL_NONE, slot="P_MAG_CORR_T"
     )
     mag_norm_th: float = _param(
         0.1, "relative field-norm change against the accepted field that counts as disturbed",
-        _HAND, slot="P_MAG_NORM_TH",
+        _XVAL_NONE, slot="P_MAG_NORM_TH",
     )  # fmt: skip
     mag_dip_th_rad: float = _param(
-        10.0 * _DEG, "dip change against the accepted field that counts as disturbed", _HAND,
+        10.0 * _DEG, "dip change against the accepted field that counts as disturbed", _XVAL_NONE,
         slot="P_MAG_DIP_TH",
     )  # fmt: skip
     mag_ref_tau_s: float = _param(
         20.0, "time constant over which the accepted field's norm and dip follow the field",
-        _HAND, lo_open=True, slot="P_MAG_REF_TAU",
+        _NOT_XVAL, lo_open=True, slot="P_MAG_REF_TAU",
     )  # fmt: skip
     mag_new_field_time_s: float = _param(
-        20.0, "a new field is accepted once it has stayed consistent this long ...", _HAND,
+        20.0, "a new field is accepted once it has stayed consistent this long ...", _XVAL_NONE,
         slot="P_MAG_NEW_T",
     )  # fmt: skip
     mag_new_min_gyr_rad_s: float = _param(
-        20.0 * _DEG, "... while the sensor rotates at least this fast", _HAND,
+        20.0 * _DEG, "... while the sensor rotates at least this fast", _NOT_XVAL,
         slot="P_MAG_NEW_MIN_GYR",
     )  # fmt: skip
     mag_min_undisturbed_time_s: float = _param(
-        0.5, "how long the field must be consistent again before it counts as undisturbed", _HAND,
+        0.5, "how long the field must be consistent again before it counts as undisturbed", _NOT_XVAL,
         slot="P_MAG_MIN_UNDIST_T",
     )  # fmt: skip
     mag_max_reject_time_s: float = _param(
-        60.0, "a disturbed field is rejected this long at most, then used down-weighted", _HAND,
+        60.0, "a disturbed field is rejected this long at most, then used down-weighted", _XVAL_NONE,
         slot="P_MAG_MAX_REJECT_T",
     )  # fmt: skip
     mag_reject_factor: float = _param(
-        2.0, "factor on the 1σ of a disturbed field used after that", _HAND, lo=1.0,
+        2.0, "factor on the 1σ of a disturbed field used after that", _NOT_XVAL, lo=1.0,
         slot="P_MAG_REJECT_FACTOR",
     )  # fmt: skip
     mag_gate: float = _param(
         16.0,
         "consistency gate on the heading innovation's change, in units of its variance",
-        "statistics (4σ); synthetic magnetic-disturbance (seeds 0–11)",
+        "statistics (4σ); synthetic magnetic-disturbance (seeds 0–11); BROAD cross-validated: no "
+        "change supported",
         lo_open=True,
         slot="P_MAG_GATE",
         doc="The change of the heading innovation against its low-pass (time constant "
@@ -374,12 +382,12 @@ class FilterParams:
     )
     mag_gate_time_s: float = _param(
         20.0, "how long the gate may hold the heading on the gyro",
-        "synthetic magnetic-disturbance", slot="P_MAG_GATE_T",
+        "synthetic magnetic-disturbance; BROAD cross-validated: never moved", slot="P_MAG_GATE_T",
     )  # fmt: skip
     mag_gate_turn_fraction: float = _param(
         0.01,
         "heading error per angle turned that the gate allows the gyro (scale, misalignment)",
-        _HAND,
+        _NOT_XVAL,
         slot="P_MAG_GATE_TURN",
         doc="Scale and misalignment errors add up coherently in turns, not as a random walk.",
     )

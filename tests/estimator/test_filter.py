@@ -310,7 +310,13 @@ def test_non_finite_and_saturated_samples_are_skipped_and_counted():
     assert out.skipped.sum() == 4
     assert np.all(np.isfinite(out.quat)) and np.all(np.isfinite(out.gyro_bias))
     ref = OrientationFilter().update(sig["t"], sig["gyr"], sig["acc"], sig["mag"])
-    assert np.rad2deg(error_angles(out.quat, ref.quat)["total"]).max() < 0.5
+    diff = np.rad2deg(error_angles(out.quat, ref.quat)["total"])
+    # the skipped gyro sample alone (held over 5 ms at 27 °/s) moves the heading by 0.13°; in the
+    # first seconds the magnetometer's consistency gate holds the field off while the start-up
+    # tilt converges, and that perturbation flips one of its decisions (0.86° for a second, the
+    # gate's known start-up sensitivity, docs/filter.md); after that the runs agree again
+    assert diff.max() < 1.0
+    assert diff[sig["t"] >= 5.0].max() < 0.2
 
 
 def test_bad_inputs_raise_value_errors_naming_the_argument():

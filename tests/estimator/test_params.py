@@ -207,7 +207,9 @@ def test_the_old_states_switches_are_what_their_zeros_meant(old_states):
     assert on.motion_adapt_tau_s == 3.0 and on.acc_bias_init_std_m_s2 == 0.05
     assert on.acc_bias_rw_m_s2_sqrt_s == 0.0 and on.gyro_scale_tau_s == 2.0
     d = OrientationFilter.from_state(old_states["cases"]["defaults"]["state"]).params
-    assert d == FilterParams()
+    # saved at the defaults of then: a state keeps its own values (velocity_std_m_s was 0.3
+    # until issue 13's cross-validation), and a parameter it lacks takes today's default
+    assert d == FilterParams(velocity_std_m_s=0.3)
 
 
 def test_parse_value_reads_switches_as_booleans():
