@@ -99,7 +99,7 @@ def main(argv: list[str]) -> int:
     ratios = [float(r) for r in a.ratios.split(",")]
     print(
         "| scenario | hard iron / Earth | ours ° | ours, estimate off ° | VQF ° | ours/VQF "
-        "| offline ours ° | offline VQF ° | offline ours/VQF | final |h err| µT | max |err|/σ |"
+        "| offline ours ° | offline VQF ° | offline ours/VQF | final ‖h err‖ µT | max per-axis err/σ |"
     )
     print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for scen in a.scenarios.split(","):
@@ -116,4 +116,5 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))
+    # --markdown PATH writes the table for docs/benchmarks/ (taken out of sys.argv first)
+    raise SystemExit(__import__("_markdown").capture(lambda: main(sys.argv[1:])))

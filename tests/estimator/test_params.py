@@ -82,8 +82,12 @@ FIXTURE = Path(__file__).parent / "data" / "filter_states_v5.json"
 OLD_NAMES = sorted(json.loads(FIXTURE.read_text())["cases"]["defaults"]["state"]["params"])
 
 
+# numbers declared after the fixture was saved (a state without them loads their default)
+ADDED = {"rest_gate"}
+
+
 def test_every_old_parameter_is_still_a_field_and_the_switches_are_new():
-    assert set(OLD_NAMES) <= set(NAMES) and set(NAMES) - set(OLD_NAMES) == SWITCHES
+    assert set(OLD_NAMES) <= set(NAMES) and set(NAMES) - set(OLD_NAMES) == SWITCHES | ADDED
 
 
 @pytest.mark.parametrize("name", OLD_NAMES)
@@ -203,7 +207,9 @@ def test_the_old_states_switches_are_what_their_zeros_meant(old_states):
     assert on.motion_adapt_tau_s == 3.0 and on.acc_bias_init_std_m_s2 == 0.05
     assert on.acc_bias_rw_m_s2_sqrt_s == 0.0 and on.gyro_scale_tau_s == 2.0
     d = OrientationFilter.from_state(old_states["cases"]["defaults"]["state"]).params
-    assert d == FilterParams()
+    # saved at the defaults of then: a state keeps its own values (velocity_std_m_s was 0.3
+    # until issue 13's cross-validation), and a parameter it lacks takes today's default
+    assert d == FilterParams(velocity_std_m_s=0.3)
 
 
 def test_parse_value_reads_switches_as_booleans():
