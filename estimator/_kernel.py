@@ -78,6 +78,7 @@ from ._layout import (
     P_POS_TAU,
     P_PREDICT_AHEAD,
     P_RELEVEL_GATE,
+    P_RELEVEL_INFLATE_T,
     P_RELEVEL_MIN_ANGLE,
     P_RELEVEL_T,
     P_REST_ACC_TH,
@@ -629,6 +630,7 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
     nx = nx_used(p)
     for k in range(NX):
         x[k] = 0.0
+    steady, f0, f1, f2 = _steady_gravity(s, p, T)
     _propagate(s, p, x, nx)
     if want_rec:
         _rec_begin(s, rec, rec_n, i, nx)
@@ -645,6 +647,12 @@ def _block_update(s, p, x, h, rec, rec_n, want_rec, i):
         flags |= _mag_update(s, p, x, h, math.sqrt(g0 * g0 + g1 * g1 + g2 * g2), nx)
     flags |= _inject(s, p, x, T)
     _condition_covariance(s, p, nx)
+    if _tilt_consistency(s, p, T, steady, f0, f1, f2):
+        # the tilt's covariance was re-opened: the velocity/position states were integrated with
+        # the wrong tilt, and the smoother does not smooth across (the gyro may not have seen
+        # what moved the tilt)
+        _restart_horizontal(s, p)
+        rec_n[1] = 1
     _store_std(s, p)
     if want_rec:
         _rec_end(s, rec, rec_n, x, nx)
@@ -805,23 +813,100 @@ def _restart_horizontal(s, p):
 
 
 @kernel
+def _steady_gravity(s, p, T):
+    """(steady, f) for the block that just ended, before its corrections: f = its mean specific
+    force in the body frame (m/s², less the bias estimate; from ∫R f dt with the block's own R);
+    steady if the gyro hardly turned (Σ|ω − b| dt under rest_gyr_th_rad_s × T) and the
+    accelerometer held (its last sample, and the mean's norm against g, within the rest
+    threshold of the mean)."""
+    if not (s[S_AN] > 0.0 and s[S_ROT] < p[P_REST_GYR_TH] * T):
+        return False, 0.0, 0.0, 0.0
+    r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+    w0 = s[S_A] / T
+    w1 = s[S_A + 1] / T
+    w2 = s[S_A + 2] / T
+    f0 = r[0] * w0 + r[3] * w1 + r[6] * w2
+    f1 = r[1] * w0 + r[4] * w1 + r[7] * w2
+    f2 = r[2] * w0 + r[5] * w1 + r[8] * w2
+    d0 = s[S_APREV] - s[S_BA] - f0
+    d1 = s[S_APREV + 1] - s[S_BA + 1] - f1
+    d2 = s[S_APREV + 2] - s[S_BA + 2] - f2
+    nf = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    tha = max(p[P_REST_ACC_TH] ** 2, p[P_REST_NOISE_FACTOR] * s[S_AN2])
+    steady = d0 * d0 + d1 * d1 + d2 * d2 < tha and (nf - G) ** 2 < tha and nf > 0.0
+    return steady, f0, f1, f2
+
+
+@kernel
+def _tilt_consistency(s, p, T, steady, f0, f1, f2):
+    """A consistency test of the tilt against a steady accelerometer, once per block, after its
+    corrections. Returns True if it raised the tilt covariance.
+
+    T: the block's duration, s; steady, f: `_steady_gravity`'s. The gravity information reaches
+    the tilt through linearised velocity/position priors, whose pull vanishes (upside down:
+    reverses) for large errors, so an estimate far off can stay there with a small covariance.
+    In a steady block the mean specific force is the vertical; its angle from the estimated one
+    is tested against the filter's tilt variance plus the block mean's noise (Mahalanobis²,
+    2 dof). Beyond relevel_gate and relevel_min_angle_rad it counts as disagreement
+    (S_RELEVEL_T accrues); once that has lasted relevel_inflate_time_s, the tilt variance about
+    the horizontal axis of the disagreement is raised to the angle² (covariance matching on the
+    one innovation), so that the reported 1σ covers the error as soon as it is evident, and the
+    caller restarts the velocity/position states (integrated with the wrong tilt). While it
+    lasts, the test is against the noise alone: the inflation answers the disagreement, it is
+    no evidence against it. `_relevel` resets the tilt if the disagreement outlasts
+    relevel_time_s of quiet.
+    """
+    ang = 0.0
+    var = 0.0
+    ux = 0.0
+    uy = 0.0
+    if steady:
+        r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
+        w0 = r[0] * f0 + r[1] * f1 + r[2] * f2
+        w1 = r[3] * f0 + r[4] * f1 + r[5] * f2
+        w2 = r[6] * f0 + r[7] * f1 + r[8] * f2
+        nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+        ang = math.acos(max(-1.0, min(1.0, w2 / nw)))
+        hn = math.sqrt(w0 * w0 + w1 * w1)
+        if hn > 0.0:
+            # the error is a rotation about the horizontal axis (w × e_z)/|…|
+            ux = w1 / hn
+            uy = -w0 / hn
+        # per-axis variance of the block mean's direction, rad²
+        var = max(p[P_ACC_NOISE] ** 2 / T, s[S_AN2] / (3.0 * s[S_AN])) / (nw * nw)
+        if s[S_RELEVEL_T] <= 0.0:
+            var += 0.5 * (s[_pidx(0, 0)] + s[_pidx(1, 1)])
+    if steady and ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var:
+        s[S_RELEVEL_T] += T
+    else:
+        s[S_RELEVEL_T] = 0.0
+        return False
+    if s[S_RELEVEL_T] < p[P_RELEVEL_INFLATE_T]:
+        return False
+    pu = ux * ux * s[_pidx(0, 0)] + 2.0 * ux * uy * s[_pidx(0, 1)] + uy * uy * s[_pidx(1, 1)]
+    add = ang * ang - pu
+    if not add > 0.0:
+        return False
+    s[_pidx(0, 0)] += add * ux * ux
+    s[_pidx(0, 1)] += add * ux * uy
+    s[_pidx(1, 0)] += add * ux * uy
+    s[_pidx(1, 1)] += add * uy * uy
+    return True
+
+
+@kernel
 def _relevel(s, p, T, nx):
     """Recovery from a large error: reset the tilt to a quiet accelerometer's vertical.
 
-    T: the block's duration, s. The gravity information reaches the tilt through linearised velocity/position priors, whose
-    pull vanishes (upside down: reverses) for large errors, so an estimate far off can stay there
-    with a small covariance. While at rest, the low-passed accelerometer (body frame, less its
-    bias estimate) gives the vertical directly; its angle from the estimated one is tested against
-    the filter's tilt variance plus the low-pass's noise (Mahalanobis², 2 dof). Once the sensor
-    has been quiet (below the rest thresholds) and beyond relevel_gate and relevel_min_angle_rad
-    for relevel_time_s (about the low-pass's settling), the attitude is rotated about a
-    horizontal axis onto it (heading kept), the attitude covariance re-opened to the initial
-    prior, and the velocity/position states (integrated with the wrong tilt) restarted.
-    Returns True if it re-levelled.
+    T: the block's duration, s. Once the sensor has been quiet (below the rest thresholds) for
+    relevel_time_s (about the low-pass's settling) and the tilt has disagreed with a steady
+    accelerometer as long (`_tilt_consistency`), the attitude is rotated about a horizontal axis
+    onto the low-passed accelerometer's vertical (body frame, less its bias estimate; heading
+    kept), the attitude covariance re-opened to the initial prior, and the velocity/position
+    states (integrated with the wrong tilt) restarted. Returns True if it re-levelled.
     """
-    if s[S_REST_T] <= 0.0:
-        # not quiet (below the rest thresholds); full rest (rest_min_time_s) is not waited for
-        s[S_RELEVEL_T] = 0.0
+    if s[S_RELEVEL_T] < p[P_RELEVEL_T] or s[S_REST_T] < p[P_RELEVEL_T]:
+        # not quiet that long (full rest, rest_min_time_s, is not waited for), or no disagreement
         return False
     a0 = s[S_ALP] - s[S_BA]
     a1 = s[S_ALP + 1] - s[S_BA + 1]
@@ -834,12 +919,6 @@ def _relevel(s, p, T, nx):
     v1 = (r[3] * a0 + r[4] * a1 + r[5] * a2) / na
     v2 = (r[6] * a0 + r[7] * a1 + r[8] * a2) / na
     ang = math.acos(max(-1.0, min(1.0, v2)))
-    # per-axis variance of the tilt: the filter's, plus the low-passed accelerometer's noise
-    var = 0.5 * (s[_pidx(0, 0)] + s[_pidx(1, 1)])
-    al = s[S_ALPHA]
-    var += max(p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]), s[S_AN2] / 3.0 * al / (2.0 - al)) / (
-        na * na
-    )
     # a turning sensor's low-pass lags its vertical by about rate × τ: a disagreement that
     # lag could explain is no evidence (the rate less the bias estimate, which may be off by
     # up to the bound before the first rest: a large error still counts)
@@ -847,12 +926,7 @@ def _relevel(s, p, T, nx):
     w1 = s[S_GLP + 1] - s[S_B + 1]
     w2 = s[S_GLP + 2] - s[S_B + 2]
     lag = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) * p[P_REST_TAU]
-    if ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var and lag < 0.5 * ang:
-        s[S_RELEVEL_T] += T
-    else:
-        s[S_RELEVEL_T] = 0.0
-    # quiet long enough for the low-pass to have settled, and disagreeing as long
-    if s[S_RELEVEL_T] < p[P_RELEVEL_T] or s[S_REST_T] < p[P_RELEVEL_T]:
+    if not (ang > p[P_RELEVEL_MIN_ANGLE] and lag < 0.5 * ang):
         return False
     _level_onto(s, p, v0, v1, ang)
     return True

@@ -249,6 +249,17 @@ class FilterParams:
         "physics (an uncalibrated accelerometer bias over g is of this order)",
         slot="P_RELEVEL_MIN_ANGLE",
     )
+    relevel_inflate_time_s: float = _param(
+        0.3,
+        "how long the disagreement must last before the tilt covariance is raised to cover it",
+        "real logs (0.2 s: tripped on 3 of 4 for one 1.9-2.8° episode each; 0.3 s: none), "
+        "synthetic scenarios and BROAD (none)",
+        inf_ok=True,
+        slot="P_RELEVEL_INFLATE_T",
+        doc="The disagreement is tested on each block in which the gyro hardly turned and the "
+        "accelerometer held steady at |g|; the tilt variance about its axis is raised to the "
+        "angle². inf: never.",
+    )
     relevel_time_s: float = _param(
         0.5,
         "how long the disagreement must last at rest before the tilt is reset",

@@ -28,6 +28,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DEG = math.pi / 180.0
 NAMES = [f.name for f in fields(FilterParams)]
 SWITCHES = {"motion_adapt", "estimate_acc_bias", "gyro_scale_noise"}
+ADDED = {"relevel_inflate_time_s"}  # parameters declared after the fixture's state was saved
 
 
 def test_public_and_the_old_private_path_is_the_same_class():
@@ -83,7 +84,7 @@ OLD_NAMES = sorted(json.loads(FIXTURE.read_text())["cases"]["defaults"]["state"]
 
 
 def test_every_old_parameter_is_still_a_field_and_the_switches_are_new():
-    assert set(OLD_NAMES) <= set(NAMES) and set(NAMES) - set(OLD_NAMES) == SWITCHES
+    assert set(OLD_NAMES) <= set(NAMES) and set(NAMES) - set(OLD_NAMES) == SWITCHES | ADDED
 
 
 @pytest.mark.parametrize("name", OLD_NAMES)
