@@ -839,23 +839,36 @@ def _steady_gravity(s, p, T):
 
 @kernel
 def _tilt_consistency(s, p, T, steady, f0, f1, f2):
-    """A consistency test of the tilt against a steady accelerometer, once per block, after its
+    """A consistency test of the tilt against the accelerometer, once per block, after its
     corrections. Returns True if it raised the tilt covariance.
 
     T: the block's duration, s; steady, f: `_steady_gravity`'s. The gravity information reaches
     the tilt through linearised velocity/position priors, whose pull vanishes (upside down:
     reverses) for large errors, so an estimate far off can stay there with a small covariance.
-    In a steady block the mean specific force is the vertical; its angle from the estimated one
-    is tested against the filter's tilt variance plus the block mean's noise (Mahalanobis²,
-    2 dof). Beyond relevel_gate and relevel_min_angle_rad it counts as disagreement
-    (S_RELEVEL_T accrues); once that has lasted relevel_inflate_time_s, the tilt variance about
-    the horizontal axis of the disagreement is raised to the angle² (covariance matching on the
-    one innovation), so that the reported 1σ covers the error as soon as it is evident, and the
-    caller restarts the velocity/position states (integrated with the wrong tilt). While it
-    lasts, the test is against the noise alone: the inflation answers the disagreement, it is
-    no evidence against it. `_relevel` resets the tilt if the disagreement outlasts
-    relevel_time_s of quiet.
+    Two tests, each against the filter's tilt variance plus its reference's noise
+    (Mahalanobis², 2 dof), beyond relevel_gate and relevel_min_angle_rad: while the sensor is
+    quiet (below the rest thresholds), the low-passed accelerometer's vertical (a disagreement
+    that the low-pass's lag behind a turn could explain does not count); in a steady block, the
+    block's mean specific force, which needs no settling. While either disagrees, S_RELEVEL_T
+    accrues (`_relevel` resets the tilt once it and the quiet have lasted relevel_time_s). Once
+    it has lasted relevel_inflate_time_s and a steady block disagrees, the tilt variance about
+    the horizontal axis of that block's disagreement is raised to the angle² (covariance matching
+    on the one innovation), so that the reported 1σ covers the error as soon as it is evident;
+    the caller restarts the velocity/position states (integrated with the wrong tilt). While the
+    disagreement lasts, the block test is against the noise alone: the raised variance answers
+    the disagreement, it is no evidence against it.
     """
+    ptilt = 0.5 * (s[_pidx(0, 0)] + s[_pidx(1, 1)])
+    quiet_dis = False
+    if s[S_REST_T] > 0.0:
+        ok, _, _, ang, lag, var = _lp_vertical(s, p)
+        var += ptilt
+        quiet_dis = (
+            ok
+            and ang > p[P_RELEVEL_MIN_ANGLE]
+            and ang * ang > p[P_RELEVEL_GATE] * var
+            and lag < 0.5 * ang
+        )
     ang = 0.0
     var = 0.0
     ux = 0.0
@@ -875,13 +888,14 @@ def _tilt_consistency(s, p, T, steady, f0, f1, f2):
         # per-axis variance of the block mean's direction, rad²
         var = max(p[P_ACC_NOISE] ** 2 / T, s[S_AN2] / (3.0 * s[S_AN])) / (nw * nw)
         if s[S_RELEVEL_T] <= 0.0:
-            var += 0.5 * (s[_pidx(0, 0)] + s[_pidx(1, 1)])
-    if steady and ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var:
+            var += ptilt
+    block_dis = steady and ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var
+    if block_dis or quiet_dis:
         s[S_RELEVEL_T] += T
     else:
         s[S_RELEVEL_T] = 0.0
         return False
-    if s[S_RELEVEL_T] < p[P_RELEVEL_INFLATE_T]:
+    if not block_dis or s[S_RELEVEL_T] < p[P_RELEVEL_INFLATE_T]:
         return False
     pu = ux * ux * s[_pidx(0, 0)] + 2.0 * ux * uy * s[_pidx(0, 1)] + uy * uy * s[_pidx(1, 1)]
     add = ang * ang - pu
@@ -895,38 +909,52 @@ def _tilt_consistency(s, p, T, steady, f0, f1, f2):
 
 
 @kernel
-def _relevel(s, p, T, nx):
-    """Recovery from a large error: reset the tilt to a quiet accelerometer's vertical.
-
-    T: the block's duration, s. Once the sensor has been quiet (below the rest thresholds) for
-    relevel_time_s (about the low-pass's settling) and the tilt has disagreed with a steady
-    accelerometer as long (`_tilt_consistency`), the attitude is rotated about a horizontal axis
-    onto the low-passed accelerometer's vertical (body frame, less its bias estimate; heading
-    kept), the attitude covariance re-opened to the initial prior, and the velocity/position
-    states (integrated with the wrong tilt) restarted. Returns True if it re-levelled.
-    """
-    if s[S_RELEVEL_T] < p[P_RELEVEL_T] or s[S_REST_T] < p[P_RELEVEL_T]:
-        # not quiet that long (full rest, rest_min_time_s, is not waited for), or no disagreement
-        return False
+def _lp_vertical(s, p):
+    """The low-passed accelerometer's vertical (body frame, less its bias estimate) seen in the
+    world frame through the estimate: (ok, v0, v1, angle from +z rad, lag rad, var rad²). lag: how
+    far the low-pass may trail a turn (rate less the bias estimate × τ); var: the low-pass's noise
+    per axis over g²."""
     a0 = s[S_ALP] - s[S_BA]
     a1 = s[S_ALP + 1] - s[S_BA + 1]
     a2 = s[S_ALP + 2] - s[S_BA + 2]
     na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     if not na > 0.0:
-        return False
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
     r = qrotmat(s[S_Q], s[S_Q + 1], s[S_Q + 2], s[S_Q + 3])
     v0 = (r[0] * a0 + r[1] * a1 + r[2] * a2) / na
     v1 = (r[3] * a0 + r[4] * a1 + r[5] * a2) / na
     v2 = (r[6] * a0 + r[7] * a1 + r[8] * a2) / na
     ang = math.acos(max(-1.0, min(1.0, v2)))
-    # a turning sensor's low-pass lags its vertical by about rate × τ: a disagreement that
-    # lag could explain is no evidence (the rate less the bias estimate, which may be off by
-    # up to the bound before the first rest: a large error still counts)
+    al = s[S_ALPHA]
+    var = max(p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]), s[S_AN2] / 3.0 * al / (2.0 - al)) / (
+        na * na
+    )
+    # a turning sensor's low-pass lags its vertical by about rate × τ (the rate less the bias
+    # estimate, which may be off by up to the bound before the first rest: a large error still
+    # counts)
     w0 = s[S_GLP] - s[S_B]
     w1 = s[S_GLP + 1] - s[S_B + 1]
     w2 = s[S_GLP + 2] - s[S_B + 2]
     lag = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) * p[P_REST_TAU]
-    if not (ang > p[P_RELEVEL_MIN_ANGLE] and lag < 0.5 * ang):
+    return True, v0, v1, ang, lag, var
+
+
+@kernel
+def _relevel(s, p, T, nx):
+    """Recovery from a large error: reset the tilt to a quiet accelerometer's vertical.
+
+    T: the block's duration, s. Once the sensor has been quiet (below the rest thresholds) for
+    relevel_time_s (about the low-pass's settling) and the tilt has disagreed with the
+    accelerometer as long (`_tilt_consistency`), the attitude is rotated about a horizontal axis
+    onto the low-passed accelerometer's vertical (heading kept), the attitude covariance
+    re-opened to the initial prior, and the velocity/position states (integrated with the wrong
+    tilt) restarted. Returns True if it re-levelled.
+    """
+    if s[S_RELEVEL_T] < p[P_RELEVEL_T] or s[S_REST_T] < p[P_RELEVEL_T]:
+        # not quiet that long (full rest, rest_min_time_s, is not waited for), or no disagreement
+        return False
+    ok, v0, v1, ang, lag, _ = _lp_vertical(s, p)
+    if not (ok and ang > p[P_RELEVEL_MIN_ANGLE] and lag < 0.5 * ang):
         return False
     _level_onto(s, p, v0, v1, ang)
     return True

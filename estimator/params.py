@@ -176,7 +176,10 @@ class FilterParams:
     acc_bias_unmodelled_std_m_s2: float = _param(
         0.1,
         "accelerometer bias not estimated: added to the reported tilt 1σ (0.6°), not to P",
-        "synthetic NEES (SensorModel's typical-MEMS figure)",
+        "synthetic NEES (SensorModel's typical-MEMS figure); kept after a sweep "
+        "(docs/benchmarks/nees_consider.md): 0.085 puts every BROAD and synthetic mean in "
+        "[0.5, 2], but no value does per BROAD trial group and leave-one-group-out picks "
+        "0.05-0.07, which breaks the synthetic scenarios",
         slot="P_ACC_BIAS_UNMODELLED",
         doc="A still sensor's tilt converges on the accelerometer's vertical, off by bias/g; a "
         "consider term while estimate_acc_bias is off. Set it from `orient calibrate`'s residual.",
@@ -252,8 +255,8 @@ class FilterParams:
     relevel_inflate_time_s: float = _param(
         0.3,
         "how long the disagreement must last before the tilt covariance is raised to cover it",
-        "real logs (0.2 s: tripped on 3 of 4 for one 1.9-2.8° episode each; 0.3 s: none), "
-        "synthetic scenarios and BROAD (none)",
+        "real logs (0.3 s: only where a re-level follows; 0.2 s: also on phidgets and fusion "
+        "for one 1.9-2.8° episode each); synthetic scenarios and BROAD: never",
         inf_ok=True,
         slot="P_RELEVEL_INFLATE_T",
         doc="The disagreement is tested on each block in which the gyro hardly turned and the "

@@ -134,6 +134,10 @@ def test_no_relevel_when_the_estimate_is_right(scenario):
     f = OrientationFilter()
     est = f.update(rec.t, rec.gyr, rec.acc, rec.mag)
     assert f.counts["relevels"] == 0 and not est.releveled.any()
+    # nor is the tilt covariance ever raised by the consistency test: the same output without it
+    off = OrientationFilter(relevel_inflate_time_s=np.inf).update(rec.t, rec.gyr, rec.acc, rec.mag)
+    np.testing.assert_array_equal(est.attitude_cov_packed, off.attitude_cov_packed)
+    np.testing.assert_array_equal(est.quat, off.quat)
 
 
 def test_state_of_version_4_migrates():
