@@ -101,11 +101,28 @@ def load_phidgets(path: Path) -> Log:
     return Log("phidgets_upside_down", t - t[0], np.asarray(gyr), np.asarray(acc))
 
 
+def load_xsens(path: Path) -> Log:
+    """imu_tk's Xsens calibration session: `xsens_acc.mat` (this path) and `xsens_gyro.mat` beside
+    it, text columns t, x, y, z in raw counts. Put into SI by the counts' full scale fitted on the
+    same session by our calibration code (`estimator.calibration.still.fit_full_scale`: the still
+    poses' accelerometer means on an axis-aligned ellipsoid of radius g, the gyro's offset from the
+    first still period and its scale from the turns between poses)."""
+    from estimator.calibration.still import fit_full_scale
+
+    a = np.loadtxt(path)
+    g = np.loadtxt(path.with_name("xsens_gyro.mat"))
+    if a.shape != g.shape or not np.array_equal(a[:, 0], g[:, 0]):
+        raise ValueError(f"{path}: the accelerometer and gyro files do not share their stamps")
+    full = fit_full_scale(a[:, 0], g[:, 1:], a[:, 1:], gravity_m_s2=G)
+    return Log("xsens_imu_tk", a[:, 0] - a[0, 0], full.gyr(g[:, 1:]), full.acc(a[:, 1:]))
+
+
 LOADERS = {
     "euroc_mh01_imu0.csv": load_euroc,
     "px4_sample.ulg": load_px4,
     "phidgets_imu_upside_down.bag": load_phidgets,
     "fusion_sensor_data.csv": load_fusion,
+    "xsens_acc.mat": load_xsens,  # with xsens_gyro.mat
 }
 
 
