@@ -3,7 +3,8 @@
 References that are not ours: PX4's EKF2 attitude logged beside the samples; elsewhere the
 accelerometer's mean vertical in quiet stretches, and VQF (PyPI `vqf`) run here on the same
 samples. The files are read with the small local loaders of `benchmarks/real_logs.py` (numpy,
-pyulog, rosbags), not with the replay readers. Sources and licenses: the data README.
+pyulog, rosbags; the Xsens session's raw counts put into SI by our calibration code's full-scale
+fit on the same session), not with the replay readers. Sources and licenses: the data README.
 """
 
 from __future__ import annotations
@@ -23,6 +24,15 @@ def _log(name):
     if name == "phidgets_imu_upside_down.bag":
         pytest.importorskip("rosbags")
     return R.LOADERS[name](DATA / name)
+
+
+def test_every_shared_real_file_is_replayed():
+    """Issue 12 item 6: each file in the shared folder has a loader here (so the tests below
+    replay it), the Xsens gyro file through its accelerometer partner's."""
+    read_with = {"xsens_gyro.mat": "xsens_acc.mat"}
+    files = {p.name for p in DATA.iterdir() if p.is_file() and p.suffix != ".md"}
+    assert files, f"{DATA}: no data files"
+    assert {read_with.get(f, f) for f in files} <= set(R.LOADERS), sorted(files)
 
 
 @pytest.fixture(scope="module", params=sorted(R.LOADERS))
