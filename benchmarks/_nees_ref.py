@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from estimator import OrientationFilter, rotation, smooth
+from estimator.params import G
 from replay.metrics import attitude_error, tilt_error
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -231,4 +232,107 @@ def real_report(data: str | None) -> str:
                     f"{100 * s['beyond3']:.1f} % / {100 * s0['beyond3']:.1f} % | {s['bad']} / "
                     f"{s0['bad']} | {s['max_err_deg']:.2f} ({s['sigma_at_max_deg']:.2f}) |"
                 )
+    return "\n".join(out)
+
+
+def _nees_with(phi: np.ndarray, cov: np.ndarray, dof: int, c: float) -> float:
+    """Mean NEES per dof with the unmodelled accelerometer bias c (m/s²) as the tilt consider
+    term: the filter adds exactly (c/g)² to the reported world x, y variances and nothing else."""
+    cov = cov[:, :dof, :dof].copy()
+    cov[:, 0, 0] += (c / G) ** 2
+    cov[:, 1, 1] += (c / G) ** 2
+    return stats(phi, cov, dof)["mean"]
+
+
+def _consider_free(rec, keep, kind: str, dim: str):
+    """(φ, world covariance, dof) on rec's samples `keep`, the filter (kind: causal, offline) run
+    with acc_bias_unmodelled_std_m_s2 = 0; dim 9D: all 3 dof, 6D: the exact tilt error, 2."""
+    mag = rec.mag if dim == "9D" else None
+    est = _run(rec.t, rec.gyr, rec.acc, mag, kind, acc_bias_unmodelled_std_m_s2=0.0)
+    q, c, r = est.quat[keep], est.attitude_cov[keep], rec.quat[keep]
+    if dim == "9D":
+        return attitude_error(q, r), c, 3
+    return tilt_error(q, rotation.rotate(rotation.conjugate(r), EZ)), c, 2
+
+
+def consider_sweep(data: str | None, values: list[float], synthetic_seeds=(0, 1, 2, 3)) -> str:
+    """NEES against `acc_bias_unmodelled_std_m_s2` = each of `values`, from one run per
+    (recording, mode) with the term at 0 (it changes the reported covariance only): BROAD's mean
+    over trials and per trial group (trials.json), its leave-one-group-out choice (the value
+    minimising the mean |ln NEES| of the 4 modes on the other groups) and the held-out group's
+    figures, and the synthetic scenarios' 4-seed means (benchmarks/nees.py's protocol)."""
+    import json
+
+    from benchmarks._broad_xval import BROAD_DIR, fold_of
+    from benchmarks.nees import SCENARIOS
+    from replay import synthetic
+    from replay.broad import load_broad
+
+    d = Path(data) if data else BROAD_DIR
+    info = json.loads((d / "trials.json").read_text())["trials"]
+    runs, group = {}, {}
+    for f in sorted(d.glob("*.hdf5")):
+        rec = load_broad(f)
+        group[f.stem] = fold_of(info.get(f.stem, {}).get("groups", []))
+        keep = rec.movement & np.all(np.isfinite(rec.quat), 1)
+        for mode in MODES:
+            runs[(f.stem, mode)] = _consider_free(rec, keep, *mode.split())
+    nees = {
+        (k, m, v): _nees_with(*runs[(k, m)][:2], runs[(k, m)][2], v)
+        for k, m in runs
+        for v in values
+    }
+
+    def mean4(trials, v):
+        return [float(np.mean([nees[(t, m, v)] for t in trials])) for m in MODES]
+
+    cell = lambda xs: " / ".join(_within(x) for x in xs)  # noqa: E731
+    groups = sorted(set(group.values()))
+    out = [
+        "BROAD mean NEES per dof, causal 6D / offline 6D / causal 9D / offline 9D (bold: outside "
+        "[0.5, 2]), against acc_bias_unmodelled_std_m_s2:\n",
+        "| m/s² | all trials | " + " | ".join(groups) + " |",
+        "| --- | --- | " + " | ".join("---" for _ in groups) + " |",
+    ]
+    for v in values:
+        per = [cell(mean4([t for t in group if group[t] == g], v)) for g in groups]
+        out.append(f"| {v:g} | {cell(mean4(list(group), v))} | " + " | ".join(per) + " |")
+    out += ["\nLeave one group out (chosen on the others; the held-out group's figures):\n"]
+    out += ["| held out | chosen m/s² | held-out NEES |", "| --- | --- | --- |"]
+    for g in groups:
+        train = [t for t in group if group[t] != g]
+        best = min(values, key=lambda v: np.mean(np.abs(np.log(mean4(train, v)))))
+        out.append(f"| {g} | {best:g} | {cell(mean4([t for t in group if group[t] == g], best))} |")
+    out += [
+        "\nSynthetic scenarios, 4-seed mean NEES per dof, 9D causal / 9D smoother / 6D tilt "
+        "causal / 6D tilt smoother:\n",
+        "| m/s² | " + " | ".join(SCENARIOS) + " |",
+        "| --- | " + " | ".join("---" for _ in SCENARIOS) + " |",
+    ]
+    syn = {}
+    for sc in SCENARIOS:
+        for seed in synthetic_seeds:
+            rec = synthetic.generate(sc, seed=seed, duration_s=60.0)
+            keep = rec.t >= rec.t[0] + (rec.t[-1] - rec.t[0]) / 6
+            for kind, dim in (
+                ("causal", "9D"),
+                ("offline", "9D"),
+                ("causal", "6D"),
+                ("offline", "6D"),
+            ):
+                syn[(sc, seed, kind, dim)] = _consider_free(rec, keep, kind, dim)
+    for v in values:
+        cells = []
+        for sc in SCENARIOS:
+            ms = [
+                np.mean([_nees_with(*syn[(sc, s, k, dm)], v) for s in synthetic_seeds])
+                for k, dm in (
+                    ("causal", "9D"),
+                    ("offline", "9D"),
+                    ("causal", "6D"),
+                    ("offline", "6D"),
+                )
+            ]
+            cells.append(cell(ms))
+        out.append(f"| {v:g} | " + " | ".join(cells) + " |")
     return "\n".join(out)

@@ -56,7 +56,20 @@ def main() -> None:
         help="BROAD: 1σ per axis of the optical reference's own error, added to the covariance in "
         "the second figure (default 0.5°)",
     )
+    args.add_argument(
+        "--sweep-acc-bias",
+        type=float,
+        nargs="+",
+        metavar="M_S2",
+        help="NEES on BROAD (per trial group, leave-one-group-out) and the synthetic scenarios "
+        "against acc_bias_unmodelled_std_m_s2 = each value (BROAD from --broad DIR if given)",
+    )
     a = args.parse_args()
+    if a.sweep_acc_bias:
+        from benchmarks import _nees_ref
+
+        print(_nees_ref.consider_sweep(a.broad or None, a.sweep_acc_bias))
+        return
     if a.broad is not None or a.real is not None:
         from benchmarks import _nees_ref
 
