@@ -79,6 +79,7 @@ from ._layout import (
     P_POS_TAU,
     P_PREDICT_AHEAD,
     P_RELEVEL_GATE,
+    P_RELEVEL_INFLATE_T,
     P_RELEVEL_MIN_ANGLE,
     P_RELEVEL_T,
     P_REST_ACC_TH,
@@ -571,6 +572,7 @@ def _block_update(st, blk, cache, p, x, h, rec, rec_n, want_rec, i):
     nx = nx_used(p)
     for k in range(NX):
         x[k] = 0.0
+    steady, f0, f1, f2 = _steady_gravity(st, blk, p, T)
     _propagate(st, blk, p, x, nx)
     if want_rec:
         _rec_begin(blk, rec, rec_n, i, nx)
@@ -587,6 +589,12 @@ def _block_update(st, blk, cache, p, x, h, rec, rec_n, want_rec, i):
         flags |= _mag_update(st, blk, p, x, h, math.sqrt(g0 * g0 + g1 * g1 + g2 * g2), nx)
     flags |= _inject(st, blk, p, x, T)
     _condition_covariance(st, p, nx)
+    if _tilt_consistency(st, blk, cache, p, T, steady, f0, f1, f2):
+        # the tilt's covariance was re-opened: the velocity/position states were integrated with
+        # the wrong tilt, and the smoother does not smooth across (the gyro may not have seen
+        # what moved the tilt)
+        _restart_horizontal(st, p)
+        rec_n[1] = 1
     _store_std(st, p)
     if want_rec:
         _rec_end(st, rec, rec_n, x, nx)
@@ -770,54 +778,148 @@ def _restart_horizontal(st, p):
 
 
 @kernel
-def _relevel(st, cache, p, T, nx):
-    """Recovery from a large error: reset the tilt to a quiet accelerometer's vertical.
+def _steady_gravity(st, blk, p, T):
+    """(steady, f) for the block that just ended, before its corrections: f = its mean specific
+    force in the body frame (m/s², less the bias estimate; from ∫R f dt with the block's own R);
+    steady if the gyro hardly turned (Σ|ω − b| dt under rest_gyr_th_rad_s × T) and the
+    accelerometer held (its last sample, and the mean's norm against g, within the rest
+    threshold of the mean)."""
+    if not (blk.acc_count > 0 and blk.turned < p[P_REST_GYR_TH] * T):
+        return False, 0.0, 0.0, 0.0
+    r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
+    w0 = blk.int_rf[0] / T
+    w1 = blk.int_rf[1] / T
+    w2 = blk.int_rf[2] / T
+    f0 = r[0] * w0 + r[3] * w1 + r[6] * w2
+    f1 = r[1] * w0 + r[4] * w1 + r[7] * w2
+    f2 = r[2] * w0 + r[5] * w1 + r[8] * w2
+    d0 = st.prev_acc[0] - st.acc_bias[0] - f0
+    d1 = st.prev_acc[1] - st.acc_bias[1] - f1
+    d2 = st.prev_acc[2] - st.acc_bias[2] - f2
+    nf = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    tha = max(p[P_REST_ACC_TH] ** 2, p[P_REST_NOISE_FACTOR] * st.acc_noise_var)
+    steady = d0 * d0 + d1 * d1 + d2 * d2 < tha and (nf - G) ** 2 < tha and nf > 0.0
+    return steady, f0, f1, f2
 
-    T: the block's duration, s. The gravity information reaches the tilt through linearised velocity/position priors, whose
-    pull vanishes (upside down: reverses) for large errors, so an estimate far off can stay there
-    with a small covariance. While at rest, the low-passed accelerometer (body frame, less its
-    bias estimate) gives the vertical directly; its angle from the estimated one is tested against
-    the filter's tilt variance plus the low-pass's noise (Mahalanobis², 2 dof). Once the sensor
-    has been quiet (below the rest thresholds) and beyond relevel_gate and relevel_min_angle_rad
-    for relevel_time_s (about the low-pass's settling), the attitude is rotated about a
-    horizontal axis onto it (heading kept), the attitude covariance re-opened to the initial
-    prior, and the velocity/position states (integrated with the wrong tilt) restarted.
-    Returns True if it re-levelled.
+
+@kernel
+def _tilt_consistency(st, blk, cache, p, T, steady, f0, f1, f2):
+    """A consistency test of the tilt against the accelerometer, once per block, after its
+    corrections. Returns True if it raised the tilt covariance.
+
+    T: the block's duration, s; steady, f: `_steady_gravity`'s. The gravity information reaches
+    the tilt through linearised velocity/position priors, whose pull vanishes (upside down:
+    reverses) for large errors, so an estimate far off can stay there with a small covariance.
+    Two tests, each against the filter's tilt variance plus its reference's noise
+    (Mahalanobis², 2 dof), beyond relevel_gate and relevel_min_angle_rad: while the sensor is
+    quiet (below the rest thresholds), the low-passed accelerometer's vertical (a disagreement
+    that the low-pass's lag behind a turn could explain does not count); in a steady block, the
+    block's mean specific force, which needs no settling. While either disagrees, relevel_disagree_s
+    accrues (`_relevel` resets the tilt once it and the quiet have lasted relevel_time_s). Once
+    it has lasted relevel_inflate_time_s and a steady block disagrees, the tilt variance about
+    the horizontal axis of that block's disagreement is raised to the angle² (covariance matching
+    on the one innovation), so that the reported 1σ covers the error as soon as it is evident;
+    the caller restarts the velocity/position states (integrated with the wrong tilt). While the
+    disagreement lasts, the block test is against the noise alone: the raised variance answers
+    the disagreement, it is no evidence against it.
     """
-    if st.rest_quiet_s <= 0.0:
-        # not quiet (below the rest thresholds); full rest (rest_min_time_s) is not waited for
+    ptilt = 0.5 * (st.P[0, 0] + st.P[1, 1])
+    quiet_dis = False
+    if st.rest_quiet_s > 0.0:
+        ok, _, _, ang, lag, var = _lp_vertical(st, cache, p)
+        var += ptilt
+        quiet_dis = (
+            ok
+            and ang > p[P_RELEVEL_MIN_ANGLE]
+            and ang * ang > p[P_RELEVEL_GATE] * var
+            and lag < 0.5 * ang
+        )
+    ang = 0.0
+    var = 0.0
+    ux = 0.0
+    uy = 0.0
+    if steady:
+        r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
+        w0 = r[0] * f0 + r[1] * f1 + r[2] * f2
+        w1 = r[3] * f0 + r[4] * f1 + r[5] * f2
+        w2 = r[6] * f0 + r[7] * f1 + r[8] * f2
+        nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+        ang = math.acos(max(-1.0, min(1.0, w2 / nw)))
+        hn = math.sqrt(w0 * w0 + w1 * w1)
+        if hn > 0.0:
+            # the error is a rotation about the horizontal axis (w × e_z)/|…|
+            ux = w1 / hn
+            uy = -w0 / hn
+        # per-axis variance of the block mean's direction, rad²
+        var = max(p[P_ACC_NOISE] ** 2 / T, st.acc_noise_var / (3.0 * blk.acc_count)) / (nw * nw)
+        if st.relevel_disagree_s <= 0.0:
+            var += ptilt
+    block_dis = steady and ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var
+    if block_dis or quiet_dis:
+        st.relevel_disagree_s += T
+    else:
         st.relevel_disagree_s = 0.0
         return False
+    if not block_dis or st.relevel_disagree_s < p[P_RELEVEL_INFLATE_T]:
+        return False
+    pu = ux * ux * st.P[0, 0] + 2.0 * ux * uy * st.P[0, 1] + uy * uy * st.P[1, 1]
+    add = ang * ang - pu
+    if not add > 0.0:
+        return False
+    st.P[0, 0] += add * ux * ux
+    st.P[0, 1] += add * ux * uy
+    st.P[1, 0] += add * ux * uy
+    st.P[1, 1] += add * uy * uy
+    return True
+
+
+@kernel
+def _lp_vertical(st, cache, p):
+    """The low-passed accelerometer's vertical (body frame, less its bias estimate) seen in the
+    world frame through the estimate: (ok, v0, v1, angle from +z rad, lag rad, var rad²). lag: how
+    far the low-pass may trail a turn (rate less the bias estimate × τ); var: the low-pass's noise
+    per axis over g²."""
     a0 = st.rest_acc_lowpass[0] - st.acc_bias[0]
     a1 = st.rest_acc_lowpass[1] - st.acc_bias[1]
     a2 = st.rest_acc_lowpass[2] - st.acc_bias[2]
     na = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
     if not na > 0.0:
-        return False
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
     r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
     v0 = (r[0] * a0 + r[1] * a1 + r[2] * a2) / na
     v1 = (r[3] * a0 + r[4] * a1 + r[5] * a2) / na
     v2 = (r[6] * a0 + r[7] * a1 + r[8] * a2) / na
     ang = math.acos(max(-1.0, min(1.0, v2)))
-    # per-axis variance of the tilt: the filter's, plus the low-passed accelerometer's noise
-    var = 0.5 * (st.P[0, 0] + st.P[1, 1])
     al = cache.rest_alpha
-    var += max(
+    var = max(
         p[P_ACC_NOISE] ** 2 / (2.0 * p[P_REST_TAU]), st.acc_noise_var / 3.0 * al / (2.0 - al)
     ) / (na * na)
-    # a turning sensor's low-pass lags its vertical by about rate × τ: a disagreement that
-    # lag could explain is no evidence (the rate less the bias estimate, which may be off by
-    # up to the bound before the first rest: a large error still counts)
+    # a turning sensor's low-pass lags its vertical by about rate × τ (the rate less the bias
+    # estimate, which may be off by up to the bound before the first rest: a large error still
+    # counts)
     w0 = st.rest_gyr_lowpass[0] - st.gyro_bias[0]
     w1 = st.rest_gyr_lowpass[1] - st.gyro_bias[1]
     w2 = st.rest_gyr_lowpass[2] - st.gyro_bias[2]
     lag = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2) * p[P_REST_TAU]
-    if ang > p[P_RELEVEL_MIN_ANGLE] and ang * ang > p[P_RELEVEL_GATE] * var and lag < 0.5 * ang:
-        st.relevel_disagree_s += T
-    else:
-        st.relevel_disagree_s = 0.0
-    # quiet long enough for the low-pass to have settled, and disagreeing as long
+    return True, v0, v1, ang, lag, var
+
+
+@kernel
+def _relevel(st, cache, p, T, nx):
+    """Recovery from a large error: reset the tilt to a quiet accelerometer's vertical.
+
+    T: the block's duration, s. Once the sensor has been quiet (below the rest thresholds) for
+    relevel_time_s (about the low-pass's settling) and the tilt has disagreed with the
+    accelerometer as long (`_tilt_consistency`), the attitude is rotated about a horizontal axis
+    onto the low-passed accelerometer's vertical (heading kept), the attitude covariance
+    re-opened to the initial prior, and the velocity/position states (integrated with the wrong
+    tilt) restarted. Returns True if it re-levelled.
+    """
     if st.relevel_disagree_s < p[P_RELEVEL_T] or st.rest_quiet_s < p[P_RELEVEL_T]:
+        # not quiet that long (full rest, rest_min_time_s, is not waited for), or no disagreement
+        return False
+    ok, v0, v1, ang, lag, _ = _lp_vertical(st, cache, p)
+    if not (ok and ang > p[P_RELEVEL_MIN_ANGLE] and lag < 0.5 * ang):
         return False
     _level_onto(st, p, v0, v1, ang)
     return True

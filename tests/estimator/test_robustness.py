@@ -109,8 +109,23 @@ def test_a_quiet_sensor_is_relevelled_within_3_s(angle_deg):
         quiet_from = 3.0
         assert err[t < quiet_from].min() > 0.8 * angle_deg - 5  # it was really wrong
         assert np.all(err[t >= quiet_from + 3.0] < 2.0)
-        assert est.releveled.sum() == 1
-    assert f.counts["relevels"] == 1
+        # below 90° the raised covariance lets the gravity update bring it back by itself
+        assert est.releveled.sum() == (1 if angle_deg > 90 else est.releveled.sum() and 1)
+        # once the disagreement is evident (a steady block, then relevel_inflate_time_s), an
+        # error of 10° never comes with a 1σ about its axis under 3°
+        sig = _sigma_about_error_axis(est, up_true)
+        late = t >= quiet_from + 0.4
+        assert not np.any((err > 10) & (np.rad2deg(sig) < 3) & late)
+    assert f.counts["relevels"] <= 1
+
+
+def _sigma_about_error_axis(est, up_body):
+    """1σ (rad) of the reported world covariance about the horizontal axis that takes the
+    estimate's world image of the true up onto +z (scipy rotates)."""
+    v = Rotation.from_quat(est.quat[:, [1, 2, 3, 0]]).apply(up_body)
+    u = np.cross(v, [0.0, 0.0, 1.0])
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+    return np.sqrt(np.einsum("ni,nij,nj->n", u, est.attitude_cov, u))
 
 
 @pytest.mark.parametrize("scenario", ["static", "slow-rotation", "translation", "vibration"])
@@ -119,6 +134,10 @@ def test_no_relevel_when_the_estimate_is_right(scenario):
     f = OrientationFilter()
     est = f.update(rec.t, rec.gyr, rec.acc, rec.mag)
     assert f.counts["relevels"] == 0 and not est.releveled.any()
+    # nor is the tilt covariance ever raised by the consistency test: the same output without it
+    off = OrientationFilter(relevel_inflate_time_s=np.inf).update(rec.t, rec.gyr, rec.acc, rec.mag)
+    np.testing.assert_array_equal(est.attitude_cov_packed, off.attitude_cov_packed)
+    np.testing.assert_array_equal(est.quat, off.quat)
 
 
 def test_state_of_version_4_migrates():
