@@ -47,6 +47,7 @@ from rich.console import Console
 from rich.table import Table
 
 from benchmarks import _markdown
+from benchmarks.startup import compile_bytecode
 from estimator import OrientationFilter
 from replay import formats, runner, synthetic
 from replay.recording import Recording
@@ -250,6 +251,7 @@ def ecosystem(
              ("mcap", "mcap", "log.mcap", "out.mcap"))  # fmt: skip
     targets = {"pandas": 3.0, "rosbags": 5.0, "mcap": None}
     eco = [sys.executable, os.path.join(_HERE, "_ecosystem.py")]
+    compile_bytecode()
     orient = [sys.executable, "-m", "service.cli", "replay"]
     table = Table(title="orient replay against the ecosystem's pipeline (whole processes, medians)")
     for col in ("log", "format", "ours s", "pipeline", "theirs s", "theirs / ours", "target"):
@@ -283,6 +285,7 @@ def many_logs(count: int, rate_hz: float, repeat: int, console, fmt: str = "csv"
     on one log of `count` minutes (the same samples), both as whole processes, in turn; medians.
     Target (issue 16): the many short logs no slower per sample than the one long log."""
     orient = [sys.executable, "-m", "service.cli", "replay"]
+    compile_bytecode()
     one = make_log(1.0, rate_hz)
     long = make_log(float(count), rate_hz)
     suffix = {"csv": ".csv", "mcap": ".mcap"}[fmt]

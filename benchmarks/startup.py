@@ -35,6 +35,18 @@ import time
 import numpy as np
 
 ORIENT = [sys.executable, "-m", "service.cli"]
+_TREE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def compile_bytecode(tree: str = _TREE) -> None:
+    """Compile the checkout's modules to bytecode, as an installed package has them (pip compiles
+    them on install), before any timing: where PYTHONDONTWRITEBYTECODE is set (as on the shared
+    machine), every `orient` process would otherwise compile ~100 of our modules from source
+    again (0.3-0.6 s), while NumPy, numba or pandas load their installed bytecode."""
+    import compileall
+
+    for package in ("drivers", "estimator", "replay", "service"):
+        compileall.compile_dir(os.path.join(tree, package), quiet=1)
 
 
 def _wall(cmd: list[str], env=None) -> float:
@@ -188,12 +200,13 @@ def main() -> int:
     )
     args = ap.parse_args()
     if args.compile is not None:
-        trees = args.compile or [os.path.dirname(os.path.dirname(os.path.abspath(__file__)))]
+        trees = args.compile or [_TREE]
         res = print_cold(trees)
         if args.json:
             with open(args.json, "w") as f:
                 json.dump(res, f, indent=2)
         return 0
+    compile_bytecode()
     load = os.getloadavg()[0]
     res = {"load_1min": load, "commands": commands(args.repeat)}
     print(f"load average {load:.1f} on {os.cpu_count()} cores; medians of {args.repeat}\n")

@@ -219,6 +219,9 @@ def _recorded_params(paths: list[str]) -> tuple:
 
 
 def _run_replay(args) -> int:
+    from service.fast_start import blas_without_scipy_linalg
+
+    blas_without_scipy_linalg()  # before the first kernel: 0.3-0.5 s less per replay
     from replay import batch, runner
 
     paths = batch.expand(args.logs)
@@ -423,6 +426,9 @@ def _daemon_config(args):
 
 
 def _run_daemon(args) -> int:
+    from service.fast_start import blas_without_scipy_linalg
+
+    blas_without_scipy_linalg()  # before the first kernel
     cfg = _daemon_config(args)
     from service import daemon
 
@@ -549,15 +555,22 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except KeyboardInterrupt:
         return 130
-    if argv is None and args.command == "daemon":  # the program itself, not a caller's main([...])
+    # the program itself, not a caller's main([...]): no interpreter teardown once all is written
+    if argv is None and args.command in _EXIT_NOW:
         _exit_now(_run_guarded(args))
     return _run_guarded(args)
 
 
+# Commands whose process ends with `_exit_now`: each closes every file it wrote before returning
+# (replay: the outputs, the plot, the JSON summary; its threads and worker processes are joined).
+_EXIT_NOW = ("daemon", "replay")
+
+
 def _exit_now(code: int) -> None:
-    """End the daemon's process once it has stopped: everything is closed and flushed by then,
+    """End the process once the command has returned: everything is closed and flushed by then,
     and the interpreter's own teardown (freeing the scenario, numba's and LLVM's objects) took
-    3-6 s on a busy machine, which a `systemctl stop` or a Ctrl-C would wait for."""
+    3-6 s for the daemon on a busy machine, which a `systemctl stop` or a Ctrl-C would wait for,
+    and 0.3-0.6 s of a 2-minute log's 2 s `orient replay` (a fifth of its fixed cost)."""
     import logging
 
     logging.shutdown()

@@ -45,12 +45,58 @@ _TYPE_OF = {
 }
 
 
-def msgdef(typename: str) -> bytes:
-    """The ros2msg text (with its dependencies) of `typename`, as MCAP schemas hold it."""
-    from rosbags.typesys import Stores, get_typestore
+# The fields of the messages written, and of those they contain (ROS 2 Humble's definitions), so
+# that writing a schema does not import rosbags' type store (0.15 s of each replay's start);
+# `msgdef` writes them out as rosbags' `generate_msgdef` does (a test compares the two).
+_FIELDS = {
+    "sensor_msgs/msg/Imu": (
+        "std_msgs/Header header", "geometry_msgs/Quaternion orientation",
+        "float64[9] orientation_covariance", "geometry_msgs/Vector3 angular_velocity",
+        "float64[9] angular_velocity_covariance", "geometry_msgs/Vector3 linear_acceleration",
+        "float64[9] linear_acceleration_covariance",
+    ),
+    "sensor_msgs/msg/MagneticField": (
+        "std_msgs/Header header", "geometry_msgs/Vector3 magnetic_field",
+        "float64[9] magnetic_field_covariance",
+    ),
+    "tf2_msgs/msg/TFMessage": ("geometry_msgs/TransformStamped[] transforms",),
+    "geometry_msgs/msg/Vector3Stamped": ("std_msgs/Header header", "geometry_msgs/Vector3 vector"),
+    "geometry_msgs/msg/QuaternionStamped": (
+        "std_msgs/Header header", "geometry_msgs/Quaternion quaternion",
+    ),
+    "geometry_msgs/msg/TransformStamped": (
+        "std_msgs/Header header", "string child_frame_id", "geometry_msgs/Transform transform",
+    ),
+    "geometry_msgs/msg/Transform": (
+        "geometry_msgs/Vector3 translation", "geometry_msgs/Quaternion rotation",
+    ),
+    "std_msgs/msg/Header": ("builtin_interfaces/Time stamp", "string frame_id"),
+    "builtin_interfaces/msg/Time": ("int32 sec", "uint32 nanosec"),
+    "geometry_msgs/msg/Quaternion": ("float64 x", "float64 y", "float64 z", "float64 w"),
+    "geometry_msgs/msg/Vector3": ("float64 x", "float64 y", "float64 z"),
+}  # fmt: skip
 
-    text, _ = get_typestore(Stores.ROS2_HUMBLE).generate_msgdef(typename, ros_version=2)
-    return text.encode()
+
+def msgdef(typename: str) -> bytes:
+    """The ros2msg text (with its dependencies) of `typename`, as MCAP schemas hold it: its own
+    fields, then each message type it uses, depth first, once, after a line of "="."""
+    parts = ["\n".join(_FIELDS[typename]) + "\n"]
+    seen = {typename}
+
+    def visit(name: str) -> None:
+        for field in _FIELDS[name]:
+            kind = field.split()[0].split("[")[0]
+            if "/" not in kind:
+                continue  # a builtin type
+            pkg, _, msg = kind.partition("/")
+            full = f"{pkg}/msg/{msg}"
+            if full not in seen:
+                seen.add(full)
+                parts.append(f"{'=' * 80}\nMSG: {kind}\n" + "\n".join(_FIELDS[full]) + "\n")
+                visit(full)
+
+    visit(typename)
+    return "".join(parts).encode()
 
 
 # --------------------------------------------------------------------------------------------

@@ -280,3 +280,11 @@ def test_not_an_mcap_file(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"missing\.mcap"):
         mcap.read_mcap(tmp_path / "missing.mcap")
     assert not os.path.exists(tmp_path / "missing.mcap")
+
+
+@pytest.mark.parametrize("typename", sorted(set(mcap._TYPE_OF.values())))
+def test_schema_text_is_rosbags_msgdef(typename):
+    # the schemas are written from our own field table (no type store imported at start-up):
+    # the text must be rosbags' ROS 2 Humble definition, byte for byte
+    expected, _ = STORE.generate_msgdef(typename, ros_version=2)
+    assert mcap.msgdef(typename) == expected.encode()

@@ -1,0 +1,68 @@
+"""`orient replay`'s start-up cuts: numba finds SciPy's BLAS without `scipy.linalg`, and the
+process ends without the interpreter's teardown, with its outputs whole."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from replay import formats, synthetic
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def _python(code: str, *args: str, timeout: float = 300) -> str:
+    return subprocess.run(
+        [sys.executable, "-c", code, *args],
+        capture_output=True, text=True, check=True, timeout=timeout, cwd=ROOT,
+    ).stdout  # fmt: skip
+
+
+def test_replay_does_not_import_scipy_linalg(tmp_path):
+    log, out = tmp_path / "spin.csv", tmp_path / "est.csv"
+    formats.write(log, synthetic.generate("slow-rotation", seed=2, duration_s=5.0))
+    probe = (
+        "import sys; from service.cli import main; code = main(['replay', sys.argv[1], '-o', "
+        "sys.argv[2]]); print(code, 'scipy.linalg' in sys.modules)"
+    )
+    assert _python(probe, str(log), str(out)).splitlines()[-1] == "0 False"
+    assert len(formats.read(out)) == len(formats.read(log))
+
+
+def test_numba_blas_and_scipy_linalg_still_work_after_it():
+    # a kernel that calls BLAS (ours do not), and scipy.linalg imported afterwards
+    code = """
+import json, sys
+import numba, numpy as np
+from service.fast_start import blas_without_scipy_linalg
+blas_without_scipy_linalg()
+a = np.arange(9.0).reshape(3, 3) + np.eye(3); b = np.array([1.0, -2.0, 0.5])
+dot = numba.njit(lambda a, b: np.dot(a, b))(a, b)
+import scipy.linalg
+from scipy.linalg import cython_blas
+print(json.dumps([dot.tolist(), scipy.linalg.solve(a, b).tolist(),
+                  sys.modules["scipy.linalg.cython_blas"] is cython_blas]))
+"""
+    dot, solved, same = json.loads(_python(code).splitlines()[-1])
+    a = np.arange(9.0).reshape(3, 3) + np.eye(3)
+    b = np.array([1.0, -2.0, 0.5])
+    np.testing.assert_allclose(dot, a @ b, rtol=1e-12)
+    np.testing.assert_allclose(solved, np.linalg.solve(a, b), rtol=1e-12)
+    assert same
+
+
+def test_the_installed_command_writes_its_output_whole_and_prints_its_summary(tmp_path):
+    # `orient replay` ends with os._exit: the output file and stdout must be complete by then
+    log, out = tmp_path / "spin.csv", tmp_path / "est.mcap"
+    rec = synthetic.generate("slow-rotation", seed=4, duration_s=5.0)
+    formats.write(log, rec)
+    proc = subprocess.run(
+        [sys.executable, "-m", "service.cli", "replay", str(log), "-o", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.rstrip().endswith(f"wrote {out}")
+    back = formats.read(out)
+    np.testing.assert_array_equal(back.gyr, rec.gyr)
