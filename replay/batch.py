@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -186,6 +185,9 @@ def replay_many(
                     results[r["log"]] = r
                     bar.advance(task)
         else:
+            # here, not at the top: one log's replay (most runs) needs no multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
             jobs = jobs or min(len(paths), os.cpu_count() or 1)
             with ProcessPoolExecutor(max_workers=jobs) as pool:
                 futures = [pool.submit(_task, *a) for a in args]

@@ -486,6 +486,25 @@ def _run_status(args) -> int:
     return status.show_status(args.control, args.json, args.timeout)
 
 
+def _add_recover(sub) -> None:
+    p = sub.add_parser(
+        "recover",
+        help="make MCAP recordings cut off mid-write (SIGKILL, power cut) whole again",
+        description="Rewrite each file with every chunk up to its last flush, its message "
+        "indexes and a summary, so that indexed readers (rosbags, Foxglove) read all of it. "
+        "In place (the file is replaced only once the new one is complete), or into --out-dir.",
+    )
+    p.add_argument("files", nargs="+", help="MCAP files")
+    p.add_argument("--out-dir", help="write the recovered files here instead of in place")
+    p.set_defaults(run=_run_recover)
+
+
+def _run_recover(args) -> int:
+    from service.record import recover
+
+    return recover(args.files, args.out_dir)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `orient` parser with every subcommand (imports none of the heavy packages)."""
     from service import __version__
@@ -503,9 +522,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_daemon(sub)
     _add_listen(sub)
     _add_status(sub)
-    from service.record import add_recover_parser
-
-    add_recover_parser(sub)
+    _add_recover(sub)
     from service.calibrate_cli import add_parsers as _add_calibration
 
     _add_calibration(sub)  # calibrate, noise, delay

@@ -374,11 +374,14 @@ class Daemon:
 
         t0 = time.monotonic()
         worker = threading.Thread(target=work, name="orient-kernels", daemon=True)
+        helper = None
         with _CompileCounter() as compiled:
             worker.start()
             worker.join(0.3)  # a warm cache loads in about this: no progress line then
             next_line = time.monotonic()
             while worker.is_alive() and not self._stop:
+                if helper is None and compiled.started:  # a first start: compiling, not loading
+                    helper = _compile_beside(self.cfg.sensor) or False
                 if show and time.monotonic() >= next_line:
                     line = (
                         f"orient daemon: compiling the estimator's kernels (first start only: "
@@ -396,6 +399,9 @@ class Daemon:
                 tty,
                 end=True,
             )
+        if helper and helper.poll() is None:
+            helper.kill()  # stopped, or slower than this process: its kernels are not needed
+            helper.wait()
         if self._stop:
             return False  # the compiling thread is a daemon thread: it ends with the process
         if done and done[0] is not None:
@@ -741,28 +747,58 @@ def _warm_up(params: dict, sensor=None) -> None:
     f.update(t, g, a, None)
     f.update(t + 0.01, g, a, np.tile([20.0, 0.0, -40.0], (2, 1)))
     if sensor is not None and sensor.type == "simulated":
-        from replay import synthetic
-        from replay.metrics import error_angles
+        warm_simulated(sensor.scenario, sensor.seed)
 
-        rec = synthetic.generate(sensor.scenario, seed=sensor.seed, duration_s=1.0)
-        error_angles(rec.quat[:1], rec.quat[1:2])  # as the live line and the truth beside it
-        rotation.to_euler(rec.quat[0], "ZYX", degrees=True)
-        rotation.slerp(rec.quat[0], rec.quat[1], 0.5)
-        rotation.conjugate(rotation.from_matrix(np.eye(3)))  # the mounting
+
+def warm_simulated(scenario: str, seed: int) -> None:
+    """Load (or compile) the rotation kernels a simulated sensor's scenario and the live line's
+    error use; none of them is the filter's."""
+    from replay import synthetic
+    from replay.metrics import error_angles
+
+    rec = synthetic.generate(scenario, seed=seed, duration_s=1.0)
+    error_angles(rec.quat[:1], rec.quat[1:2])  # as the live line and the truth beside it
+    rotation.to_euler(rec.quat[0], "ZYX", degrees=True)
+    rotation.slerp(rec.quat[0], rec.quat[1], 0.5)
+    rotation.conjugate(rotation.from_matrix(np.eye(3)))  # the mounting
+
+
+def _compile_beside(sensor):
+    """On a first start with a simulated sensor: a second process that compiles the rotation
+    kernels (`warm_simulated`, ~2 CPU-s, 7 functions) into numba's cache on the other core,
+    while this one compiles the filter's (~18 CPU-s, one function, which cannot be split); this
+    process then loads them from the cache instead of compiling them after the filter's. None
+    for a real sensor, or if the process cannot be started (this one then compiles them)."""
+    import subprocess
+
+    if sensor.type != "simulated":
+        return None
+    code = (
+        "import sys; from service.fast_start import blas_without_scipy_linalg as b; b(); "
+        "from service.daemon import warm_simulated as w; w(sys.argv[1], int(sys.argv[2]))"
+    )
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-c", code, sensor.scenario, str(sensor.seed)],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        )  # fmt: skip
+    except OSError:
+        return None
 
 
 class _CompileCounter:
-    """Counts the functions numba finishes compiling while it is entered (`count`)."""
+    """Counts the functions numba starts (`started`) and finishes (`count`) compiling while it
+    is entered."""
 
     def __enter__(self):
         from numba.core import event
 
-        self.count = 0
+        self.count = self.started = 0
         outer = self
 
         class Listener(event.Listener):
             def on_start(self, ev) -> None:
-                pass
+                outer.started += 1
 
             def on_end(self, ev) -> None:
                 outer.count += 1

@@ -35,7 +35,7 @@ from drivers.batch import join_fields
 from service.config import RecordConfig
 from service.logs import kv
 
-__all__ = ["Recorder", "add_recover_parser", "read_estimates", "recover", "replay_segment"]
+__all__ = ["Recorder", "read_estimates", "recover", "replay_segment"]
 
 log = logging.getLogger("orient.record")
 
@@ -458,17 +458,3 @@ def recover(paths, out_dir=None, echo=print) -> int:
             )
         echo(f"{target}: {kept['messages']} messages in {kept['chunks']} chunks ({note})")
     return code
-
-
-def add_recover_parser(sub) -> None:
-    """`orient recover FILE.mcap...`"""
-    p = sub.add_parser(
-        "recover",
-        help="make MCAP recordings cut off mid-write (SIGKILL, power cut) whole again",
-        description="Rewrite each file with every chunk up to its last flush, its message "
-        "indexes and a summary, so that indexed readers (rosbags, Foxglove) read all of it. "
-        "In place (the file is replaced only once the new one is complete), or into --out-dir.",
-    )
-    p.add_argument("files", nargs="+", help="MCAP files")
-    p.add_argument("--out-dir", help="write the recovered files here instead of in place")
-    p.set_defaults(run=lambda args: recover(args.files, args.out_dir))

@@ -66,3 +66,20 @@ def test_the_installed_command_writes_its_output_whole_and_prints_its_summary(tm
     assert proc.stdout.rstrip().endswith(f"wrote {out}")
     back = formats.read(out)
     np.testing.assert_array_equal(back.gyr, rec.gyr)
+
+
+def test_the_daemons_compile_helper_runs_for_a_simulated_sensor_only(tmp_path):
+    # the helper a first start runs beside its own compile: it must start and finish cleanly
+    # (here the kernels are in the cache: it loads them), and there is none for a real sensor
+    from service.config import SensorConfig
+    from service.daemon import _compile_beside
+
+    cwd = os.getcwd()
+    os.chdir(ROOT)  # as the daemon's process, which has the package on its path
+    try:
+        helper = _compile_beside(SensorConfig(type="simulated", scenario="slow-rotation"))
+    finally:
+        os.chdir(cwd)
+    assert helper is not None
+    assert helper.wait(timeout=300) == 0
+    assert _compile_beside(SensorConfig(type="i2c")) is None
