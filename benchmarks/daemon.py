@@ -28,6 +28,12 @@ import tempfile
 import time
 from pathlib import Path
 
+# Run as a script, this file's folder comes first on sys.path, and its `drivers.py` would shadow
+# the `drivers` package (the import of service.client failed): drop the folder, and put the
+# checkout it is in first, so the code measured is this checkout's.
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [os.path.dirname(_HERE)] + [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+
 import numpy as np
 
 from service.client import Control, Subscriber

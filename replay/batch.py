@@ -87,9 +87,11 @@ def replay_one(
     output: str | None = None,
     plot: str | None = None,
     progress: bool = False,
+    threads: bool = True,
 ):
     """Replay one log (streaming, see `runner.replay_log`); returns (summary dict, LogReplay).
-    `progress`: a bar on a terminal (a single log; many logs have their own bar)."""
+    `progress`: a bar on a terminal (a single log; many logs have their own bar); `threads`:
+    read ahead and write behind in threads (`runner.replay_log`)."""
     from replay import runner
     from replay.formats.can_log import layout_from_spec
 
@@ -116,6 +118,7 @@ def replay_one(
         calibrate=calibrate,
         params=dict(options.filter_params),
         progress=progress,
+        threads=threads,
         reader_options={
             k: getattr(options, k)
             for k in ("layout", "instance", "mag_instance")
@@ -142,9 +145,11 @@ def replay_one(
     return summary, replay
 
 
-def _task(path: str, options: ReplayOptions, output: str | None, plot: str | None) -> dict:
+def _task(
+    path: str, options: ReplayOptions, output: str | None, plot: str | None, threads: bool = True
+) -> dict:
     try:
-        return replay_one(path, options, output, plot)[0]
+        return replay_one(path, options, output, plot, threads=threads)[0]
     except (ValueError, OSError) as exc:
         return {"log": path, "error": str(exc)}
     except Exception as exc:  # one broken log must not take the batch down: report it
@@ -189,8 +194,11 @@ def replay_many(
             from concurrent.futures import ProcessPoolExecutor, as_completed
 
             jobs = jobs or min(len(paths), os.cpu_count() or 1)
+            # one process a core already keeps every core busy: threads in each would only
+            # take turns with the other processes (and cost a hand-over per chunk)
+            threads = jobs < (os.cpu_count() or 1)
             with ProcessPoolExecutor(max_workers=jobs) as pool:
-                futures = [pool.submit(_task, *a) for a in args]
+                futures = [pool.submit(_task, *a, threads) for a in args]
                 for fut in as_completed(futures):
                     r = fut.result()
                     results[r["log"]] = r
