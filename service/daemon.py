@@ -766,7 +766,7 @@ def warm_simulated(scenario: str, seed: int) -> None:
 def _compile_beside(sensor):
     """On a first start with a simulated sensor: a second process that compiles the rotation
     kernels (`warm_simulated`, ~2 CPU-s, 7 functions) into numba's cache on the other core,
-    while this one compiles the filter's (~18 CPU-s, one function, which cannot be split); this
+    while this one compiles the filter's (~18 CPU-s, one function, not split from here); this
     process then loads them from the cache instead of compiling them after the filter's. None
     for a real sensor, or if the process cannot be started (this one then compiles them)."""
     import subprocess
