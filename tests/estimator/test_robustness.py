@@ -100,7 +100,7 @@ def _wrong_then_still(angle_deg, seed=0):
     return np.arange(len(gyr)) / FS, gyr, acc, q_final.inv().apply([0.0, 0.0, 1.0])
 
 
-@pytest.mark.parametrize("angle_deg", [60.0, 164.0, 180.0])
+@pytest.mark.parametrize("angle_deg", [20.0, 60.0, 164.0, 180.0])
 def test_a_quiet_sensor_is_relevelled_within_3_s(angle_deg):
     t, gyr, acc, up_true = _wrong_then_still(angle_deg)
     f = OrientationFilter()
@@ -110,7 +110,8 @@ def test_a_quiet_sensor_is_relevelled_within_3_s(angle_deg):
         assert err[t < quiet_from].min() > 0.8 * angle_deg - 5  # it was really wrong
         assert np.all(err[t >= quiet_from + 3.0] < 2.0)
         # below 90° the raised covariance lets the gravity update bring it back by itself
-        assert est.releveled.sum() == (1 if angle_deg > 90 else est.releveled.sum() and 1)
+        n = est.releveled.sum()
+        assert n == 1 if angle_deg > 90 else n <= 1
         # once the disagreement is evident (a steady block, then relevel_inflate_time_s), an
         # error of 10° never comes with a 1σ about its axis under 3°
         sig = _sigma_about_error_axis(est, up_true)
