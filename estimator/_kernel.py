@@ -84,6 +84,7 @@ from ._layout import (
     P_REST_ACC_TH,
     P_REST_BIAS_FLOOR,
     P_REST_DIR_TH,
+    P_REST_GATE,
     P_REST_GYR_TH,
     P_REST_MIN_T,
     P_REST_NOISE_FACTOR,
@@ -733,6 +734,25 @@ def _rest_update(s, p, x, h, nx):
     # the block mean's variance per axis: from the noise density, or from the measured
     # per-sample noise (S_GN2 sums three axes) if that is larger
     rb = max(p[P_GYR_NOISE] ** 2 / gt, s[S_GN2] / (3.0 * gn), p[P_REST_BIAS_FLOOR] ** 2)
+    # A consistency gate on the later blocks of a rest (an earlier block of it already taught
+    # the bias): the detector sees a turn start only once the gyro's deviation from its low-pass
+    # passes its threshold, so a rest's last blocks may hold the start of a turn about the
+    # vertical, which to a gyro is a bias. Beyond rest_gate (Mahalanobis², 3 dof, against the
+    # bias's variance plus the block mean's) the block's noise is inflated (Huber-like, as the
+    # gravity update's), so such a block moves the bias by a few σ at most, while a bias that
+    # really changed is still followed within a few blocks. (The first block of a rest is never
+    # gated: a large bias at the first rest must be learnt there.)
+    if min(s[S_REST_T], s[S_DIR_T]) - gt >= p[P_REST_MIN_T] + p[P_UPDATE_PERIOD]:
+        d2 = 0.0
+        sm = 0.0
+        for k in range(3):
+            sk = s[_pidx(X_B + k, X_B + k)] + rb
+            e = s[S_GS + k] / gn - s[S_B + k] - x[X_B + k]
+            d2 += e * e / sk
+            sm += sk / 3.0
+        gate = p[P_REST_GATE]
+        if d2 > gate:
+            rb += (d2 / gate - 1.0) * sm
     for k in range(3):
         for j in range(nx):
             h[j] = 0.0

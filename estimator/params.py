@@ -300,6 +300,19 @@ class FilterParams:
         "with rest_noise_tau_s; slow motion hardly moves it), so a noisy sensor at rest still "
         "counts as at rest; the zero-rate update's variance uses the same measured noise.",
     )
+    rest_gate: float = _param(
+        math.inf,
+        "Mahalanobis² (3 dof) beyond which a later block of a rest is down-weighted",
+        "off: at 25 the 6D heading drift of synthetic translation over 120 s falls from "
+        "5.7-17.7° to 0.4-2.6°, but phidgets_upside_down's causal median rises 0.33 → 0.37° "
+        "(VQF 0.24)",
+        lo_open=True,
+        inf_ok=True,
+        slot="P_REST_GATE",
+        doc="The block's mean gyro against the bias estimate, with the bias's variance plus the "
+        "block mean's; beyond it the block's noise is inflated (Huber-like). The first block of "
+        "a rest is never gated (a large bias must be learnt there). inf: never.",
+    )
     rest_noise_tau_s: float = _param(
         2.0, "time constant of that noise estimate", "synthetic still sensors", lo_open=True,
         slot="P_REST_NOISE_TAU",

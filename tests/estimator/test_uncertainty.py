@@ -81,3 +81,21 @@ def test_6d_heading_sigma_grows_and_9d_does_not(scenario):
     ):
         zz = est.attitude_cov[ks, 2, 2]
         assert zz[-1] < 1.5 * zz[0], np.degrees(np.sqrt(zz))  # the magnetometer holds it
+
+
+def test_rest_gate_keeps_a_turns_start_out_of_the_bias():
+    """synthetic translation seed 3: its one short rest ends as a turn about the vertical starts,
+    which the rest detector passes for 0.2 s; with rest_gate = 25 (off by default, see its
+    declaration) those blocks are down-weighted, the z bias ends within 0.05 °/s of the truth and
+    the 6D heading stays within 3σ over 120 s (without it: 0.155 °/s off, 17.7° against 1°)."""
+    rec = synthetic.generate("translation", seed=3, duration_s=120)
+    for gate, ok in ((25.0, True), (np.inf, False)):
+        est = OrientationFilter(rest_gate=gate).update(rec.t, rec.gyr, rec.acc)
+        e = (
+            Rotation.from_quat(rec.quat[:, [1, 2, 3, 0]])
+            * Rotation.from_quat(est.quat[:, [1, 2, 3, 0]]).inv()
+        )
+        drift = e.as_rotvec()[:, 2] - e.as_rotvec()[0, 2]  # world z, from where it started
+        within = abs(drift[-1]) < 3 * np.sqrt(est.attitude_cov[-1, 2, 2])
+        bias_ok = abs(est.gyro_bias[-1, 2] - rec.gyro_bias[-1, 2]) < np.radians(0.05)
+        assert within == ok and bias_ok == ok, (gate, np.degrees(drift[-1]))
