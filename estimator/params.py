@@ -300,18 +300,26 @@ class FilterParams:
         "with rest_noise_tau_s; slow motion hardly moves it), so a noisy sensor at rest still "
         "counts as at rest; the zero-rate update's variance uses the same measured noise.",
     )
+    rest_consistency_gate: bool = _switch(
+        False,
+        "down-weight a rest's later blocks whose mean gyro disagrees with the bias estimate",
+        "off: on, synthetic translation's 6D heading drift over 120 s falls from 5.7-17.7° to "
+        "0.4-2.6° and BROAD is level (6D causal 0.701 → 0.702°, 9D 1.938 → 1.935°), but "
+        "phidgets_upside_down's causal quiet median rises 0.33 → 0.37° (VQF 0.24)",
+        legacy_off={},
+        doc="A rest's last blocks may hold the start of a turn about the vertical (the detector "
+        "sees it only once the gyro's deviation passes its threshold), which to a gyro is a "
+        "bias. The block's mean gyro is tested against the bias estimate with the bias's "
+        "variance plus the block mean's; beyond rest_gate its noise is inflated (Huber-like). "
+        "The first block of a rest is never gated (a large bias must be learnt there).",
+    )
     rest_gate: float = _param(
-        math.inf,
-        "Mahalanobis² (3 dof) beyond which a later block of a rest is down-weighted",
-        "off: at 25 the 6D heading drift of synthetic translation over 120 s falls from "
-        "5.7-17.7° to 0.4-2.6°, but phidgets_upside_down's causal median rises 0.33 → 0.37° "
-        "(VQF 0.24)",
+        25.0,
+        "Mahalanobis² (3 dof) of that gate (with rest_consistency_gate)",
+        "statistics (about 4σ)",
         lo_open=True,
-        inf_ok=True,
         slot="P_REST_GATE",
-        doc="The block's mean gyro against the bias estimate, with the bias's variance plus the "
-        "block mean's; beyond it the block's noise is inflated (Huber-like). The first block of "
-        "a rest is never gated (a large bias must be learnt there). inf: never.",
+        kernel=lambda p: p.rest_gate if p.rest_consistency_gate else math.inf,
     )
     rest_noise_tau_s: float = _param(
         2.0, "time constant of that noise estimate", "synthetic still sensors", lo_open=True,

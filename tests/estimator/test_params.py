@@ -28,10 +28,8 @@ ROOT = Path(__file__).resolve().parents[2]
 DEG = math.pi / 180.0
 NAMES = [f.name for f in fields(FilterParams)]
 SWITCHES = {"motion_adapt", "estimate_acc_bias", "gyro_scale_noise"}
-ADDED = {
-    "relevel_inflate_time_s",
-    "rest_gate",
-}  # parameters declared after the fixture's state was saved
+# parameters declared after the fixture's state was saved
+ADDED = {"relevel_inflate_time_s", "rest_consistency_gate", "rest_gate"}
 
 
 def test_public_and_the_old_private_path_is_the_same_class():

@@ -85,12 +85,12 @@ def test_6d_heading_sigma_grows_and_9d_does_not(scenario):
 
 def test_rest_gate_keeps_a_turns_start_out_of_the_bias():
     """synthetic translation seed 3: its one short rest ends as a turn about the vertical starts,
-    which the rest detector passes for 0.2 s; with rest_gate = 25 (off by default, see its
+    which the rest detector passes for 0.2 s; with rest_consistency_gate (off by default, see its
     declaration) those blocks are down-weighted, the z bias ends within 0.05 °/s of the truth and
     the 6D heading stays within 3σ over 120 s (without it: 0.155 °/s off, 17.7° against 1°)."""
     rec = synthetic.generate("translation", seed=3, duration_s=120)
-    for gate, ok in ((25.0, True), (np.inf, False)):
-        est = OrientationFilter(rest_gate=gate).update(rec.t, rec.gyr, rec.acc)
+    for gate, ok in ((True, True), (False, False)):
+        est = OrientationFilter(rest_consistency_gate=gate).update(rec.t, rec.gyr, rec.acc)
         e = (
             Rotation.from_quat(rec.quat[:, [1, 2, 3, 0]])
             * Rotation.from_quat(est.quat[:, [1, 2, 3, 0]]).inv()
