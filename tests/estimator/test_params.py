@@ -28,7 +28,8 @@ ROOT = Path(__file__).resolve().parents[2]
 DEG = math.pi / 180.0
 NAMES = [f.name for f in fields(FilterParams)]
 SWITCHES = {"motion_adapt", "estimate_acc_bias", "gyro_scale_noise"}
-ADDED = {"relevel_inflate_time_s"}  # parameters declared after the fixture's state was saved
+# parameters declared after the fixture's state was saved
+ADDED = {"relevel_inflate_time_s", "rest_gate"}
 
 
 def test_public_and_the_old_private_path_is_the_same_class():
@@ -81,10 +82,6 @@ ZERO_WAS_OFF = {"motion_adapt_tau_s", "gyro_scale_std_fraction"}  # now > 0, off
 FIXTURE = Path(__file__).parent / "data" / "filter_states_v5.json"
 # the parameters as the code before the declarations saved them (so: the ones it had)
 OLD_NAMES = sorted(json.loads(FIXTURE.read_text())["cases"]["defaults"]["state"]["params"])
-
-
-# numbers declared after the fixture was saved (a state without them loads their default)
-ADDED = {"rest_gate"}
 
 
 def test_every_old_parameter_is_still_a_field_and_the_switches_are_new():
