@@ -306,10 +306,9 @@ class FilterParams:
         "which the zero-rate update is down-weighted",
         "statistics (5σ); synthetic robustness sweep (industrial grade)",
         lo_open=True,
-        inf_ok=True,
         slot="P_REST_GATE",
         doc="The rest detector still says rest in the first tenths of a second of a smoothly "
-        "starting motion; a quiet gyro's zero-rate update would take that rate as bias. inf: never.",
+        "starting motion; a quiet gyro's zero-rate update would take that rate as bias.",
     )
     rest_noise_factor: float = _param(
         10.0,

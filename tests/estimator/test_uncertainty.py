@@ -1,8 +1,6 @@
 """Honest uncertainty: attitude NEES against the exact truth of synthetic recordings, the full
 world covariance, and the unobservable heading of 6D (issue 12 item 3, issue 14 item 2)."""
 
-import math
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -89,10 +87,10 @@ def test_rest_gate_keeps_a_turns_start_out_of_the_bias():
     """synthetic translation seed 3: its one short rest ends as a turn about the vertical starts,
     which the rest detector passes for 0.2 s; with the zero-rate update's gate (rest_gate, on by
     default) those blocks are down-weighted, the z bias ends within 0.05 °/s of the truth and the
-    6D heading stays within 3σ over 120 s (without it, rest_gate=inf: 0.155 °/s off, 17.7°
+    6D heading stays within 3σ over 120 s (without it, a gate of 1e12: 0.155 °/s off, 17.7°
     against 1°)."""
     rec = synthetic.generate("translation", seed=3, duration_s=120)
-    for gate, ok in ((25.0, True), (math.inf, False)):
+    for gate, ok in ((25.0, True), (1e12, False)):
         est = OrientationFilter(rest_gate=gate).update(rec.t, rec.gyr, rec.acc)
         e = (
             Rotation.from_quat(rec.quat[:, [1, 2, 3, 0]])
