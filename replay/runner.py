@@ -136,7 +136,9 @@ class LogReplay:
     elapsed_s: float
     errors_deg: dict[str, float] | None
     final_bias: np.ndarray  # (3,) rad/s
-    final_std: np.ndarray  # (3,) rad
+    # the last sample's attitude-error covariance about the world's x, y, z (ENU) axes, packed
+    # (xx, yy, zz, xy, xz, yz), rad²: the summary's tilt and heading 1σ
+    final_cov_packed: np.ndarray
     rest_fraction: float
     skipped: int
     has_mag: bool
@@ -145,9 +147,6 @@ class LogReplay:
     # per sensor ("gyr", "acc", "mag"): samples with a non-finite value; only that sensor's
     # sample is dropped, the others' are used
     non_finite: dict[str, int] | None = None
-    # the last sample's attitude-error covariance about the world's x, y, z (ENU) axes, packed
-    # (xx, yy, zz, xy, xz, yz), rad²: the summary's tilt and heading 1σ
-    final_cov_packed: np.ndarray | None = None
     # s the gyro lags the log's reference (replay.delay), from its first DELAY_SAMPLES samples
     # with a reference; None without one (or when it cannot be told: too little motion)
     gyro_delay_s: float | None = None
@@ -344,7 +343,6 @@ def replay_log(
         # without a magnetometer the heading is unobservable: its error means nothing
         errors_deg=_scored(scores.result(), heading_free or not has_mag) if truth else None,
         final_bias=est.gyro_bias[-1],
-        final_std=est.attitude_std[-1],
         final_cov_packed=est.attitude_cov_packed[-1],
         rest_fraction=rest / n,
         skipped=skipped,
@@ -425,20 +423,17 @@ def print_summary(replay: LogReplay, title: str = "", console: Console | None = 
             f"{_share(replay.bias_at_bound, replay.samples)} of samples: a larger bias (raise "
             "gyro_bias_max_rad_s, or calibrate) or a steady turn about the vertical",
         )
-    c = replay.final_cov_packed
-    if c is None:
-        std = np.rad2deg(replay.final_std)
-        table.add_row("final attitude 1σ °", np.array2string(std, precision=3, suppress_small=True))
+    c = np.maximum(replay.final_cov_packed[:3], 0.0)  # xx, yy, zz
+    # about the world's horizontal axes (the tilt) and its vertical (the heading)
+    table.add_row("final tilt 1σ °", f"{np.rad2deg(np.sqrt(c[0] + c[1])):.3f}")
+    heading_deg = np.rad2deg(np.sqrt(c[2]))
+    if replay.has_mag:
+        table.add_row("final heading 1σ °", f"{heading_deg:.3f}")
     else:
-        # about the world's horizontal axes (the tilt) and its vertical (the heading)
-        tilt = np.rad2deg(np.sqrt(max(c[0], 0.0) + max(c[1], 0.0)))
-        table.add_row("final tilt 1σ °", f"{tilt:.3f}")
-        if replay.has_mag:
-            table.add_row("final heading 1σ °", f"{np.rad2deg(np.sqrt(max(c[2], 0.0))):.3f}")
-    if not replay.has_mag:
-        heading = "unobservable without a magnetometer (6D): inclination only"
-        if c is not None:
-            heading += f"; relative to the start, 1σ {np.rad2deg(np.sqrt(max(c[2], 0.0))):.2f}° and growing"
+        heading = (
+            "unobservable without a magnetometer (6D): inclination only; relative to the start, "
+            f"1σ {heading_deg:.2f}° and growing"
+        )
         table.add_row("heading", heading)
     if replay.relevels:
         table.add_row(
