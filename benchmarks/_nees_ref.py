@@ -255,6 +255,11 @@ def _consider_free(rec, keep, kind: str, dim: str):
     return tilt_error(q, rotation.rotate(rotation.conjugate(r), EZ)), c, 2
 
 
+# the synthetic table's columns, in benchmarks/nees.py's order: 9D causal, 9D smoother, 6D tilt
+# causal, 6D tilt smoother
+SYN_MODES = (("causal", "9D"), ("offline", "9D"), ("causal", "6D"), ("offline", "6D"))
+
+
 def consider_sweep(data: str | None, values: list[float], synthetic_seeds=(0, 1, 2, 3)) -> str:
     """NEES against `acc_bias_unmodelled_std_m_s2` = each of `values`, from one run per
     (recording, mode) with the term at 0 (it changes the reported covariance only): BROAD's mean
@@ -314,24 +319,14 @@ def consider_sweep(data: str | None, values: list[float], synthetic_seeds=(0, 1,
         for seed in synthetic_seeds:
             rec = synthetic.generate(sc, seed=seed, duration_s=60.0)
             keep = rec.t >= rec.t[0] + (rec.t[-1] - rec.t[0]) / 6
-            for kind, dim in (
-                ("causal", "9D"),
-                ("offline", "9D"),
-                ("causal", "6D"),
-                ("offline", "6D"),
-            ):
+            for kind, dim in SYN_MODES:
                 syn[(sc, seed, kind, dim)] = _consider_free(rec, keep, kind, dim)
     for v in values:
         cells = []
         for sc in SCENARIOS:
             ms = [
                 np.mean([_nees_with(*syn[(sc, s, k, dm)], v) for s in synthetic_seeds])
-                for k, dm in (
-                    ("causal", "9D"),
-                    ("offline", "9D"),
-                    ("causal", "6D"),
-                    ("offline", "6D"),
-                )
+                for k, dm in SYN_MODES
             ]
             cells.append(cell(ms))
         out.append(f"| {v:g} | " + " | ".join(cells) + " |")
