@@ -103,18 +103,17 @@ def load_phidgets(path: Path) -> Log:
 
 def load_xsens(path: Path) -> Log:
     """imu_tk's Xsens calibration session: `xsens_acc.mat` (this path) and `xsens_gyro.mat` beside
-    it, text columns t, x, y, z in raw counts. Put into SI by the counts' full scale fitted on the
-    same session by our calibration code (`estimator.calibration.still.fit_full_scale`: the still
-    poses' accelerometer means on an axis-aligned ellipsoid of radius g, the gyro's offset from the
-    first still period and its scale from the turns between poses)."""
+    it, text columns t, x, y, z in raw counts (read as `orient calibrate --gyro` reads them). Put
+    into SI by the counts' full scale fitted on the same session by our calibration code
+    (`estimator.calibration.still.fit_full_scale`: the still poses' accelerometer means on an
+    axis-aligned ellipsoid of radius g, the gyro's offset from the first still period and its
+    scale from the turns between poses)."""
     from estimator.calibration.still import fit_full_scale
+    from replay.formats.declared import read_pair
 
-    a = np.loadtxt(path)
-    g = np.loadtxt(path.with_name("xsens_gyro.mat"))
-    if a.shape != g.shape or not np.array_equal(a[:, 0], g[:, 0]):
-        raise ValueError(f"{path}: the accelerometer and gyro files do not share their stamps")
-    full = fit_full_scale(a[:, 0], g[:, 1:], a[:, 1:], gravity_m_s2=G)
-    return Log("xsens_imu_tk", a[:, 0] - a[0, 0], full.gyr(g[:, 1:]), full.acc(a[:, 1:]))
+    rec = read_pair(path, path.with_name("xsens_gyro.mat"))
+    full = fit_full_scale(rec.t, rec.gyr, rec.acc, gravity_m_s2=G)
+    return Log("xsens_imu_tk", rec.t, full.gyr(rec.gyr), full.acc(rec.acc))
 
 
 LOADERS = {

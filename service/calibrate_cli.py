@@ -139,25 +139,6 @@ def _read(path: str, layout: str | None = None):
     return formats.read(path, layout=layout)
 
 
-def _read_pair(acc_path: str, gyro_path: str):
-    """An imu_tk session: two text tables `t x y z` (accelerometer, gyro), on one clock. The gyro
-    is interpolated onto the accelerometer's stamps where they differ."""
-    from replay.formats.declared import read_numbers
-    from replay.recording import Recording
-
-    for path in (acc_path, gyro_path):
-        if not os.path.exists(path):
-            raise ValueError(f"{path}: no such file")
-    acc = read_numbers(acc_path, ("t", "acc x", "acc y", "acc z"))
-    gyr = read_numbers(gyro_path, ("t", "gyro x", "gyro y", "gyro z"))
-    t = acc[:, 0]
-    if gyr.shape != acc.shape or not np.array_equal(gyr[:, 0], t):
-        if gyr[0, 0] > t[-1] or gyr[-1, 0] < t[0]:
-            raise ValueError(f"{gyro_path}: its stamps do not overlap {acc_path}'s")
-        gyr = np.column_stack([t, *(np.interp(t, gyr[:, 0], gyr[:, k]) for k in (1, 2, 3))])
-    return Recording(t=t - t[0], gyr=gyr[:, 1:], acc=acc[:, 1:], meta={"source": acc_path})
-
-
 def _sensor_id(args, rec) -> str:
     if args.sensor_id:
         return args.sensor_id
@@ -187,11 +168,12 @@ def _pyplot():
 def run_calibrate(args) -> int:
     from estimator.calibration.still import CalibrationError
     from replay.calibration_file import save_calibration
+    from replay.formats.declared import read_pair
 
     console = _console()
     with _progress(console) as bar:
         task = bar.add_task(f"reading {args.log}", total=1.0)
-        rec = _read_pair(args.log, args.gyro) if args.gyro else _read(args.log, args.layout)
+        rec = read_pair(args.log, args.gyro) if args.gyro else _read(args.log, args.layout)
         counts = args.counts or (args.gyro is not None and _looks_like_counts(rec))
         full = None
         if rec.mag is not None and not args.no_mag:

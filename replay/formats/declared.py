@@ -487,3 +487,22 @@ FORMAT = Format(
     priority=1,
     implied_by=("layout",),
 )
+
+
+def read_pair(acc_path: str | os.PathLike[str], gyro_path: str | os.PathLike[str]):
+    """An imu_tk session (`Recording`, t from 0 s, values as logged): two header-less tables
+    `t x y z`, the accelerometer's and the gyro's, on one clock. The gyro is interpolated onto the
+    accelerometer's stamps where they differ; stamps that do not overlap are refused."""
+    from replay.recording import Recording
+
+    for path in (acc_path, gyro_path):
+        if not os.path.exists(path):
+            raise ValueError(f"{path}: no such file")
+    acc = read_numbers(acc_path, ("t", "acc x", "acc y", "acc z"))
+    gyr = read_numbers(gyro_path, ("t", "gyro x", "gyro y", "gyro z"))
+    t = acc[:, 0]
+    if gyr.shape != acc.shape or not np.array_equal(gyr[:, 0], t):
+        if gyr[0, 0] > t[-1] or gyr[-1, 0] < t[0]:
+            raise ValueError(f"{gyro_path}: its stamps do not overlap {acc_path}'s")
+        gyr = np.column_stack([t, *(np.interp(t, gyr[:, 0], gyr[:, k]) for k in (1, 2, 3))])
+    return Recording(t=t - t[0], gyr=gyr[:, 1:], acc=acc[:, 1:], meta={"source": str(acc_path)})
