@@ -41,7 +41,13 @@ def _cache_dirs() -> list[Path]:
     dirs = [_HERE / "__pycache__"]
     root = os.environ.get("NUMBA_CACHE_DIR")
     if root:
-        dirs.append(Path(root) / str(_HERE).lstrip(os.sep))
+        # numba names the folder itself (parent name + a hash of the path): ask it, so the stamp
+        # and the removal follow whatever layout the installed numba uses.
+        from numba.core.caching import _CacheLocator
+
+        dirs.append(
+            Path(root) / _CacheLocator.get_suitable_cache_subpath(str(_HERE / "_kernel.py"))
+        )
     return [d for d in dirs if d.is_dir()]
 
 
