@@ -130,7 +130,7 @@ class OrientationFilter:
         parts = []
         for a, b in itertools.pairwise(cuts):
             if a > 0:
-                _retake_heading(self._st)
+                _retake_heading(self._f[0])
             if b > a:
                 parts.append(self._run(t[a:b], gyr[a:b], acc[a:b], mag[a:b]))
         est = parts[0] if len(parts) == 1 else _join(parts)
@@ -330,10 +330,17 @@ def raw_hard_iron(calibration, h, std):
     return calibration.mag_hard_iron_ut + h @ s.T, np.sqrt((std**2) @ (s**2).T)
 
 
-def _retake_heading(st: np.void) -> None:
+def _retake_heading(f: np.void) -> None:
     """Make the kernel take its heading (and its field reference) afresh from the next
     magnetometer sample, as after a 6D start: the field it saw so far was corrected by a wrong
-    hard iron."""
+    hard iron. f is the filter record (`_layout.FILTER_DTYPE`)."""
+    st = f["state"]
+    # the open block's field sum holds samples corrected by the old offset: the first block
+    # after the cut would take its norm and dip as the reference, and with a magnet of about the
+    # Earth field's size every later block would look disturbed until mag_new_field_time_s
+    blk = f["block"]
+    blk["mag_sum"] = 0.0
+    blk["mag_count"] = 0
     st["heading_from_mag"] = False
     for name in ("mag_ref_norm", "mag_candidate_norm", "mag_candidate_s", "mag_innovation_lp",
                  "mag_gated_s", "mag_rejected_s"):  # fmt: skip

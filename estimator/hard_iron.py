@@ -75,7 +75,8 @@ _P_REF_N = 12
 _P_REF_D = 13
 _P_DETECT = 14
 _P_QUIET_T = 15
-_NP = 16
+_P_SOFT = 16
+_NP = 17
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,10 @@ class HardIronParams:
         corrected by the prior only. Used from early on (0.1: ~6°), refined from then on.
     quiet_time_s: no heading reset within this long after a gated block (the field changed in
         a way the rotation does not explain: a disturbance may still be on).
+    soft_rel: 1σ of the soft iron and scale error the model leaves out, per element. E f (E the
+        soft iron, f the world field in the body) is the same whenever the body is back in the
+        same orientation, so it does not average away over blocks: it biases h by up to this
+        fraction of the field and enters the reported 1σ as a consider term (not P).
     ref_time_s, ref_norm_th, ref_dip_th_rad: the reset needs a block whose corrected field
         agrees in norm (relative) and dip with their low-pass (this time constant) over the
         accepted blocks since convergence: a world-fixed disturbance (which the estimate rightly
@@ -128,6 +133,7 @@ class HardIronParams:
     ref_dip_th_rad: float = 0.14
     detect_fraction: float = 0.1
     quiet_time_s: float = 4.0
+    soft_rel: float = 0.02
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -146,8 +152,10 @@ assert len(fields(HardIronParams)) == _NP
 
 @dataclass
 class HardIronEstimate:
-    """Per-sample output: h (N, 3) the offset to subtract (`HardIronEstimator.h`) in the magnetometer's unit, the estimate's 1σ (N, 3), and `reset` (N,) bool, the
-    samples after which the filter should take its heading afresh."""
+    """Per-sample output: h (N, 3) the offset to subtract (`HardIronEstimator.h`) in the
+    magnetometer's unit, its 1σ (N, 3) (`HardIronEstimator.std`: the estimate's, plus the soft
+    iron's consider term and the distance of the offset in use from the estimate), and `reset`
+    (N,) bool, the samples after which the filter should take its heading afresh."""
 
     h: np.ndarray
     std: np.ndarray
@@ -209,11 +217,13 @@ class HardIronEstimator:
 
     @property
     def std(self) -> np.ndarray:
-        """(3,) its 1σ."""
+        """(3,) the 1σ of `h`'s error: the estimate's own (P), the soft iron's consider term
+        (soft_rel × the field) and, while the prior is in use, its distance from the estimate."""
         if self._s[_INIT] <= 0:
             return np.full(3, np.nan)
-        p = self._s[_P : _P + 36].reshape(6, 6)
-        return np.sqrt(np.diag(p)[3:])
+        out = np.empty(3)
+        _reported_std(self._p, self._s, out)
+        return out
 
     @property
     def converged(self) -> bool:
@@ -481,6 +491,19 @@ def _close_block(s, p):
 
 
 @kernel
+def _reported_std(p, s, out):
+    """out (3,) ← the 1σ of the offset in use, per axis: √(P_hh + c² + d²). c = soft_rel × |f| is
+    the consider term for the soft iron the model leaves out (its bias on h is the same on every
+    return to an orientation, so the per-block floor in R averages it away from P); d is the
+    offset in use minus the estimate (non-zero while the prior is kept): that offset's bias."""
+    use = _X + 3 if s[_NRESET] > 0.0 else _HREF
+    c2 = (p[_P_SOFT] * _field_scale(s)) ** 2
+    for k in range(3):
+        d = s[use + k] - s[_X + 3 + k]
+        out[k] = math.sqrt(max(s[_P + (3 + k) * 7], 0.0) + c2 + d * d)
+
+
+@kernel
 def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     n = t.shape[0]
     r = np.empty((3, 3))
@@ -576,4 +599,4 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
         use = _X + 3 if s[_NRESET] > 0.0 else _HREF
         for k in range(3):
             out_h[i, k] = s[use + k]
-            out_std[i, k] = math.sqrt(max(s[_P + (3 + k) * 7], 0.0))
+        _reported_std(p, s, out_std[i])

@@ -54,13 +54,43 @@ def test_heading_converges_after_the_first_turn(slow, ratio, seed):
     # without the estimate the same recording is tens of degrees off
     off = OrientationFilter(hard_iron=False).update(slow.t, slow.gyr, slow.acc, mag)
     assert _heading_rmse_deg(off.quat, slow.quat, mask) > 10.0
-    # the estimate: within a few of its 1σ (the soft iron it does not model biases it by ~1%
-    # of the field), and a few percent of the field at most
+    # the estimate: within 3 of its 1σ (which carries the soft iron it does not model), and a
+    # few percent of the field at most
     err = est.mag_hard_iron[-1] - h_true
     std = est.mag_hard_iron_std[-1]
-    assert np.all(np.abs(err) < 4 * std + 0.02 * synthetic.MAG_FIELD_UT), (err, std)
+    assert np.all(np.abs(err) < 3 * std), (err, std)
     assert np.linalg.norm(err) < 0.06 * synthetic.MAG_FIELD_UT
-    assert np.all(std < 0.02 * synthetic.MAG_FIELD_UT)
+    assert np.all(std < 0.03 * synthetic.MAG_FIELD_UT)
+
+
+@pytest.mark.parametrize("scenario", ["fast-rotation", "translation"])
+def test_the_reported_sigma_covers_the_soft_iron_bias(scenario):
+    # 2% soft iron biases h by about 1 µT and does not average away: before the consider term
+    # the 1σ shrank to 0.04 µT on fast rotation (err/σ ~20). Over seeds and magnets, every axis
+    # within 3σ at the end, and the mean squared err/σ after the first turn not above 3
+    for seed, ratio in [(0, 0.3), (1, 1.5), (2, 3.0)]:
+        rec = synthetic.generate(scenario, seed=seed)
+        mag, h_true = _with_iron(rec, ratio, seed, soft=0.02)
+        hi = HardIronEstimator()
+        out = hi.update(rec.t, rec.gyr, mag, rec.acc)
+        z = np.abs(out.h - h_true) / out.std
+        assert np.all(z[-1] < 3.0), (seed, z[-1], out.h[-1] - h_true, out.std[-1])
+        assert np.mean(z[_after_first_turn(rec)] ** 2) < 3.0
+        # and still sharp: no wider than the soft iron's own share, plus what P has left
+        assert np.all(out.std[-1] < 0.03 * synthetic.MAG_FIELD_UT)
+
+
+def test_while_the_prior_is_kept_its_sigma_carries_its_distance_from_the_estimate(slow):
+    # no magnet: the prior (0) stays in use, the sensor's own few-µT offset is not corrected.
+    # The 1σ reported for that 0 must cover the offset it leaves, as the estimate sees it
+    mag = slow.mag
+    h_true = slow.meta["truth"]["mag_bias_ut"][-1]
+    hi = HardIronEstimator()
+    out = hi.update(slow.t, slow.gyr, mag, slow.acc)
+    assert hi.status["heading_resets"] == 0
+    np.testing.assert_array_equal(out.h[-1], 0.0)
+    assert np.linalg.norm(h_true) > 2.0  # the case is not trivial
+    assert np.all(np.abs(out.h[-1] - h_true) < 3 * out.std[-1]), (h_true, out.std[-1])
 
 
 def test_offline_uses_the_whole_log(slow):
@@ -140,12 +170,17 @@ def test_seeded_by_a_calibration(slow):
     # the prior is right from the start: heading is right before the first turn as well
     assert _heading_rmse_deg(est.quat, slow.quat, slow.movement) < 3.0
     np.testing.assert_allclose(est.mag_hard_iron[0], h_true, atol=1e-9)
-    assert np.all(est.mag_hard_iron_std[0] <= 0.5 + 1e-9)
+    # the calibration's 0.2 µT (raised to 1% of the field) beside the soft iron's consider term
+    assert np.all(
+        est.mag_hard_iron_std[0] <= np.hypot(0.5, 0.02 * np.linalg.norm(mag[0] - h_true)) + 1e-9
+    )
     # the same prior for samples calibrated elsewhere (daemon, orient replay --calibration)
     g = OrientationFilter(hard_iron=True)
     g.seed_hard_iron(cal)
     out = g.update(slow.t[:10], slow.gyr[:10], slow.acc[:10], mag[:10] - h_true)
-    np.testing.assert_allclose(out.mag_hard_iron_std[0], 0.5, atol=1e-9)
+    np.testing.assert_allclose(
+        out.mag_hard_iron_std[0], np.hypot(0.5, 0.02 * np.linalg.norm(mag[0] - h_true)), atol=1e-9
+    )
 
 
 @pytest.mark.parametrize(
