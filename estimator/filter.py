@@ -130,7 +130,7 @@ class OrientationFilter:
         parts = []
         for a, b in itertools.pairwise(cuts):
             if a > 0:
-                _retake_heading(self._f[0])
+                _retake_heading(self._f[0], self.params)
             if b > a:
                 parts.append(self._run(t[a:b], gyr[a:b], acc[a:b], mag[a:b]))
         est = parts[0] if len(parts) == 1 else _join(parts)
@@ -330,11 +330,26 @@ def raw_hard_iron(calibration, h, std):
     return calibration.mag_hard_iron_ut + h @ s.T, np.sqrt((std**2) @ (s**2).T)
 
 
-def _retake_heading(f: np.void) -> None:
+def _retake_heading(f: np.void, params: FilterParams) -> None:
     """Make the kernel take its heading (and its field reference) afresh from the next
     magnetometer sample, as after a 6D start: the field it saw so far was corrected by a wrong
     hard iron. f is the filter record (`_layout.FILTER_DTYPE`)."""
     st = f["state"]
+    # the horizontal velocity and position were integrated with the old heading, and the
+    # heading's correlations belong to it: kept, the zero-velocity prior pulls the new heading
+    # back towards the old one (a ground robot 65° off stayed 52° off for 20 s)
+    cov = st["P"]
+    for k in (L.X_V, L.X_V + 1, L.X_P, L.X_P + 1):
+        cov[k, :] = 0.0
+        cov[:, k] = 0.0
+    cov[L.X_V, L.X_V] = cov[L.X_V + 1, L.X_V + 1] = params.velocity_std_m_s**2
+    cov[L.X_P, L.X_P] = cov[L.X_P + 1, L.X_P + 1] = params.position_std_m**2
+    st["velocity"] = 0.0
+    st["position"] = 0.0
+    h22 = cov[L.X_PHI + 2, L.X_PHI + 2]
+    cov[L.X_PHI + 2, :] = 0.0
+    cov[:, L.X_PHI + 2] = 0.0
+    cov[L.X_PHI + 2, L.X_PHI + 2] = h22
     # the open block's field sum holds samples corrected by the old offset: the first block
     # after the cut would take its norm and dip as the reference, and with a magnet of about the
     # Earth field's size every later block would look disturbed until mag_new_field_time_s

@@ -386,6 +386,17 @@ def _inv3(a):
 
 
 @kernel
+def _consider_h(K):
+    """Zero h's rows of the gain (a Schmidt update: f learns, h and its variance stay; the
+    Joseph form keeps P right for any gain). For the blocks within quiet_time_s of a gated one:
+    a magnet or steel carried with the body for a few seconds is, while it is on, the same as a
+    change of h, and learning it would leave its share in h once it is gone."""
+    for i in range(3, 6):
+        for j in range(3):
+            K[i, j] = 0.0
+
+
+@kernel
 def _close_block(s, p):
     """Kalman update with the block mean; returns 1 if the filter should retake its heading."""
     n = s[_N]
@@ -432,6 +443,8 @@ def _close_block(s, p):
     s[_LASTOK] = 1.0
     s[_QUIET_T] += s[_BT]
     K = PHt @ Si
+    if s[_NREJ] > 0.0 and s[_QUIET_T] < p[_P_QUIET_T]:
+        _consider_h(K)
     x = x + K @ nu
     IKH = np.eye(6) - K @ H
     P = IKH @ P @ IKH.T + K @ R @ K.T
@@ -475,7 +488,7 @@ def _close_block(s, p):
     moved = dhn > p[_P_RESET] * fhn and math.sqrt(var_h) < 0.5 * dhn
     if s[_QUIET_T] < p[_P_QUIET_T]:
         return 0  # the field changed in a way the rotation does not explain a moment ago
-    if (fine or s[_NRESET] == 0.0) and not agree:
+    if s[_NRESET] == 0.0 and not agree:
         # the reference was started with a rougher estimate: restart it with this field
         s[_REF_N] = fn
         s[_REF_D] = dip

@@ -197,3 +197,29 @@ def test_bad_state_is_refused_with_one_line(state, match):
         HardIronEstimator().load_state(state)
     with pytest.raises(TypeError, match="hard_iron"):
         OrientationFilter(hard_iron="yes")
+
+
+@pytest.mark.parametrize(
+    "scenario,seed,ratio",
+    [
+        # a ground robot: the velocity states integrated with the old heading pulled the retaken
+        # heading back (52° off for 20 s; 11.7° RMSE after the first turn)
+        ("translation", 1, 3.0),
+        # the converged retake fell inside a world-fixed disturbance and made it the reference
+        ("magnetic-disturbance", 0, 3.0),
+        # the first block after the retake summed samples corrected by the prior (fast turns)
+        ("fast-rotation", 0, 1.5),
+    ],
+)
+def test_a_heading_retake_holds(scenario, seed, ratio):
+    # the benchmark's own magnet (benchmarks/hard_iron.py: 2% soft iron), exact truth
+    rec = synthetic.generate(scenario, seed=seed)
+    rng = np.random.default_rng([7013, seed, int(ratio * 1000)])
+    d = rng.standard_normal(3)
+    d /= np.linalg.norm(d)
+    e = 0.02 * rng.standard_normal((3, 3))
+    mag = rec.mag @ (np.eye(3) + 0.5 * (e + e.T)).T + ratio * synthetic.MAG_FIELD_UT * d
+    f = OrientationFilter(hard_iron=True)
+    est = f.update(rec.t, rec.gyr, rec.acc, mag)
+    assert f.hard_iron.status["heading_resets"] >= 1
+    assert _heading_rmse_deg(est.quat, rec.quat, _after_first_turn(rec)) < 3.0
