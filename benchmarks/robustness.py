@@ -91,6 +91,7 @@ class Row:
     edit: Callable[[synthetic.Plan], synthetic.Plan] | None = None
     gaps: int = 0  # spans of 0.2-1 s cut out of the recording after sampling
     magnet_removed: bool = False  # the magnetometer corrected with the true magnet (a floor)
+    hard_iron: bool = False  # ours with its online hard-iron estimate (off by default)
 
 
 def _only(frame: str):
@@ -128,6 +129,10 @@ ROWS = (
     Row("hard + soft iron, ground", "magnet", "ground-hard-soft-iron"),
     Row("tumbling, true magnet removed", "magnet", "hard-soft-iron", magnet_removed=True),
     Row("ground, true magnet removed", "magnet", "ground-hard-soft-iron", magnet_removed=True),
+    Row("hard iron, tumbling, hard_iron=True", "magnet", "hard-iron", hard_iron=True),
+    Row("hard + soft iron, tumbling, hard_iron=True", "magnet", "hard-soft-iron", hard_iron=True),
+    Row("hard iron, ground, hard_iron=True", "magnet", "ground-hard-iron", hard_iron=True),
+    Row("hard + soft iron, ground, hard_iron=True", "magnet", "ground-hard-soft-iron", hard_iron=True),
 )  # fmt: skip
 
 
@@ -162,12 +167,16 @@ def make_recording(row: Row, seed: int, duration_s: float | None) -> Recording:
     return _cut_gaps(rec, row.gaps, seed) if row.gaps else rec
 
 
-def _ours(rec: Recording) -> dict[str, np.ndarray]:
+def _ours(rec: Recording, hard_iron: bool = False) -> dict[str, np.ndarray]:
+    """Ours at the defaults; with hard_iron, the 9D runs learn the magnet online (the mode for a
+    robot known to carry one: docs/filter.md)."""
     return {
         "causal 6D": OrientationFilter().update(rec.t, rec.gyr, rec.acc).quat,
-        "causal 9D": OrientationFilter().update(rec.t, rec.gyr, rec.acc, rec.mag).quat,
+        "causal 9D": OrientationFilter(hard_iron=hard_iron)
+        .update(rec.t, rec.gyr, rec.acc, rec.mag)
+        .quat,
         "offline 6D": smooth(rec.t, rec.gyr, rec.acc).quat,
-        "offline 9D": smooth(rec.t, rec.gyr, rec.acc, rec.mag).quat,
+        "offline 9D": smooth(rec.t, rec.gyr, rec.acc, rec.mag, hard_iron=hard_iron).quat,
     }
 
 
@@ -194,11 +203,12 @@ COLUMNS = (
 )
 
 
-def score(rec: Recording) -> dict[str, dict[str, float]]:
-    """{column: {"ours": RMSE °, "vqf": RMSE °}} for one recording."""
+def score(rec: Recording, hard_iron: bool = False) -> dict[str, dict[str, float]]:
+    """{column: {"ours": RMSE °, "vqf": RMSE °}} for one recording (ours' 9D runs with its
+    hard-iron estimate if hard_iron)."""
     scored = np.ones(rec.t.size, dtype=bool) if rec.movement is None else rec.movement.copy()
     heading_scored = scored & (rec.t >= rec.meta.get("first_turn_end_s", -math.inf))
-    runs = {"ours": _ours(rec), "vqf": _vqf(rec)}
+    runs = {"ours": _ours(rec, hard_iron), "vqf": _vqf(rec)}
     out = {}
     for column, run, kind in COLUMNS:
         mask = heading_scored if kind == "heading" else scored
@@ -213,7 +223,7 @@ def sweep(rows, seeds: int, duration_s: float | None, progress=None) -> list[dic
         for seed in range(seeds):
             if progress is not None:
                 progress(f"{row.label}, seed {seed}")
-            per_seed.append(score(make_recording(row, seed, duration_s)))
+            per_seed.append(score(make_recording(row, seed, duration_s), row.hard_iron))
         entry = {"label": row.label, "group": row.group, "scenario": row.scenario, "seeds": seeds}
         for column, _, _ in COLUMNS:
             ours = float(np.mean([s[column]["ours"] for s in per_seed]))

@@ -56,7 +56,13 @@ _REF_N = 78  # low-passed |f| of accepted blocks since convergence (0: none yet)
 _REF_D = 79  # low-passed angle of f below the horizontal (dip), rad
 _FINE = 80  # 1 once the heading was taken afresh with a converged estimate (after a detection)
 _QUIET_T = 81  # s since the last gated block
-_NS = 82
+_RETAKE_T = 82  # s since f was last re-taken (large before the first)
+_H0 = 83  # 3: the prior h (the seed, or 0)
+_HOUT = 86  # 3: the offset in use (`_offset_in_use`)
+_NS = 89
+_NS_V1 = 82  # a state saved before _RETAKE_T, _H0 and _HOUT: completed on load
+
+_NEVER = 1e9  # s: the _RETAKE_T of a state that never re-took f
 
 # ---- parameter vector slots
 _P_PERIOD = 0
@@ -174,6 +180,7 @@ class HardIronEstimator:
         self._p = self.params.vector()
         self._s = np.zeros(_NS)
         self._s[_Q] = 1.0
+        self._s[_RETAKE_T] = _NEVER
         self._seed: tuple[np.ndarray, np.ndarray] | None = None
 
     def seed(self, h, std) -> None:
@@ -198,6 +205,8 @@ class HardIronEstimator:
             h, std = self._seed
             self._s[_X + 3 : _X + 6] = h
             self._s[_HREF : _HREF + 3] = h
+            self._s[_H0 : _H0 + 3] = h
+            self._s[_HOUT : _HOUT + 3] = h
             p = np.zeros((6, 6))
             p[3:, 3:] = np.diag(std**2)
             self._s[_P : _P + 36] = p.ravel()
@@ -208,12 +217,12 @@ class HardIronEstimator:
     @property
     def h(self) -> np.ndarray:
         """(3,) the offset in use: the prior until the estimate converged away from it (by
-        reset_fraction of the horizontal field: a magnet found), then the estimate (NaN before
-        the first magnetometer sample)."""
+        reset_fraction of the horizontal field: a magnet found), then the estimate along the
+        directions the rotation made known and the prior along the others (NaN before the
+        first magnetometer sample)."""
         if self._s[_INIT] <= 0:
             return np.full(3, np.nan)
-        use = _X + 3 if self._s[_NRESET] > 0 else _HREF
-        return self._s[use : use + 3].copy()
+        return self._s[_HOUT : _HOUT + 3].copy()
 
     @property
     def std(self) -> np.ndarray:
@@ -263,6 +272,12 @@ class HardIronEstimator:
             vec = np.asarray(state["vector"], dtype=np.float64)
         except (TypeError, ValueError, OverflowError):
             raise ValueError("hard_iron state['vector'] must be a list of numbers") from None
+        if vec.shape == (_NS_V1,):
+            # no re-take on record; the prior was the seed (or 0); the offset in use as then
+            seed0 = state.get("seed")
+            h0 = np.zeros(3) if seed0 is None else np.asarray(seed0[0], dtype=np.float64)
+            use = _X + 3 if vec[_NRESET] > 0 else _HREF
+            vec = np.concatenate([vec, [_NEVER], h0, vec[use : use + 3]])
         if vec.shape != (_NS,):
             raise ValueError(f"hard_iron state['vector'] must have length {_NS}, got {vec.shape}")
         if not np.all(np.isfinite(vec)):
@@ -388,9 +403,11 @@ def _inv3(a):
 @kernel
 def _consider_h(K):
     """Zero h's rows of the gain (a Schmidt update: f learns, h and its variance stay; the
-    Joseph form keeps P right for any gain). For the blocks within quiet_time_s of a gated one:
+    Joseph form keeps P right for any gain). For the blocks within quiet_time_s of a re-take of f:
     a magnet or steel carried with the body for a few seconds is, while it is on, the same as a
-    change of h, and learning it would leave its share in h once it is gone."""
+    change of h, and learning it would leave its share in h once it is gone. Counted from the
+    last re-take of f (a second of gated blocks), not from any gated block: single blocks gated
+    in fast turns (a magnetometer a few ms late, BROAD) must not stop h from learning."""
     for i in range(3, 6):
         for j in range(3):
             K[i, j] = 0.0
@@ -438,12 +455,16 @@ def _close_block(s, p):
             P[3:, :3] = cross.T
             s[_P : _P + 36] = P.ravel()
             s[_REJ_T] = 0.0
+            s[_RETAKE_T] = 0.0
+        else:
+            s[_RETAKE_T] += s[_BT]
         return 0
     s[_REJ_T] = 0.0
     s[_LASTOK] = 1.0
     s[_QUIET_T] += s[_BT]
+    s[_RETAKE_T] += s[_BT]
     K = PHt @ Si
-    if s[_NREJ] > 0.0 and s[_QUIET_T] < p[_P_QUIET_T]:
+    if s[_RETAKE_T] < p[_P_QUIET_T]:
         _consider_h(K)
     x = x + K @ nu
     IKH = np.eye(6) - K @ H
@@ -504,15 +525,45 @@ def _close_block(s, p):
 
 
 @kernel
+def _offset_in_use(s, p):
+    """s[_HOUT] ← the offset the filter subtracts: the prior until a magnet is detected; then
+    the offset of the last heading retake (HREF) plus the estimate's move since, along the
+    directions the rotation has made known (P_hh's eigenvalues below (conv_fraction × |f|)²).
+    Along the others (the vertical of a robot that only turns about it) the estimate wanders with
+    f's random walk, f + h being all that is seen: the corrected field's norm and dip would wander
+    with it and look disturbed to the filter, so they stay as they were at the retake."""
+    if s[_NRESET] == 0.0:
+        for k in range(3):
+            s[_HOUT + k] = s[_HREF + k]
+        return
+    P = s[_P : _P + 36].reshape(6, 6)
+    Phh = np.empty((3, 3))
+    d = np.empty(3)
+    for i in range(3):
+        d[i] = s[_X + 3 + i] - s[_HREF + i]
+        for j in range(3):
+            Phh[i, j] = 0.5 * (P[3 + i, 3 + j] + P[3 + j, 3 + i])
+    lam, v = np.linalg.eigh(Phh)
+    th = (p[_P_CONV] * _field_scale(s)) ** 2
+    out = np.zeros(3)
+    for e in range(3):
+        if lam[e] < th:
+            c = v[0, e] * d[0] + v[1, e] * d[1] + v[2, e] * d[2]
+            for k in range(3):
+                out[k] += c * v[k, e]
+    for k in range(3):
+        s[_HOUT + k] = s[_HREF + k] + out[k]
+
+
+@kernel
 def _reported_std(p, s, out):
     """out (3,) ← the 1σ of the offset in use, per axis: √(P_hh + c² + d²). c = soft_rel × |f| is
     the consider term for the soft iron the model leaves out (its bias on h is the same on every
     return to an orientation, so the per-block floor in R averages it away from P); d is the
     offset in use minus the estimate (non-zero while the prior is kept): that offset's bias."""
-    use = _X + 3 if s[_NRESET] > 0.0 else _HREF
     c2 = (p[_P_SOFT] * _field_scale(s)) ** 2
     for k in range(3):
-        d = s[use + k] - s[_X + 3 + k]
+        d = s[_HOUT + k] - s[_X + 3 + k]
         out[k] = math.sqrt(max(s[_P + (3 + k) * 7], 0.0) + c2 + d * d)
 
 
@@ -540,6 +591,8 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                     for k in range(3):
                         s[_X + 3 + k] = 0.0
                         s[_HREF + k] = 0.0
+                        s[_H0 + k] = 0.0
+                        s[_HOUT + k] = 0.0
                         s[_P + (3 + k) * 7] = (p[_P_H0] * sc) ** 2
                 # f from the first sample given the prior h
                 for k in range(3):
@@ -605,11 +658,11 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
         reset = False
         if s[_BT] >= p[_P_PERIOD]:
             reset = _close_block(s, p) == 1
+            _offset_in_use(s, p)
         out_reset[i] = reset
         # the offset in use: the prior until the estimate has converged away from it (a magnet
         # found), then the estimate. An estimate still learning would drag the heading around,
         # and one that stays near the prior is within the bias the model's errors give it
-        use = _X + 3 if s[_NRESET] > 0.0 else _HREF
         for k in range(3):
-            out_h[i, k] = s[use + k]
+            out_h[i, k] = s[_HOUT + k]
         _reported_std(p, s, out_std[i])

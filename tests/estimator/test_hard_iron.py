@@ -223,3 +223,35 @@ def test_a_heading_retake_holds(scenario, seed, ratio):
     est = f.update(rec.t, rec.gyr, rec.acc, mag)
     assert f.hard_iron.status["heading_resets"] >= 1
     assert _heading_rmse_deg(est.quat, rec.quat, _after_first_turn(rec)) < 3.0
+
+
+def test_a_state_saved_before_the_retake_clock_loads(slow):
+    # states saved before the estimator counted the time since its last re-take of f (82 numbers)
+    # load as "never re-took", and carry on as a fresh estimator would from that state
+    mag, _ = _with_iron(slow, 1.5, 1)
+    hi = HardIronEstimator()
+    hi.update(slow.t[:3000], slow.gyr[:3000], mag[:3000], slow.acc[:3000])
+    old = hi.state
+    old["vector"] = old["vector"][:82]
+    back = HardIronEstimator()
+    back.load_state(json.loads(json.dumps(old)))
+    a = hi.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
+    b = back.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
+    np.testing.assert_allclose(b.h, a.h, rtol=0, atol=1e-9)
+
+
+def test_a_ground_robot_keeps_the_vertical_it_cannot_learn():
+    # turning about the vertical only, h's vertical part is not observable and the estimate of it
+    # wanders with the field's random walk (only f + h is seen). Subtracted as it wandered, it
+    # moved the corrected field's norm and dip and the filter held the heading off as disturbed
+    # (seed 2: 14° after the first turn); the offset in use keeps it as at the last retake
+    rec = synthetic.generate("ground-hard-soft-iron", seed=2)
+    f = OrientationFilter(hard_iron=True)
+    est = f.update(rec.t, rec.gyr, rec.acc, rec.mag)
+    after = rec.t >= rec.meta["first_turn_end_s"]
+    assert _heading_rmse_deg(est.quat, rec.quat, after) < 3.0
+    assert np.mean(est.mag_disturbed[after]) < 0.2
+    # the vertical stays unknown, and its 1σ says so; the horizontal is found
+    err = est.mag_hard_iron[-1] - rec.meta["truth"]["mag_offset_ut"][-1]
+    assert np.all(np.abs(err[:2]) < 3 * est.mag_hard_iron_std[-1, :2])
+    assert est.mag_hard_iron_std[-1, 2] > abs(err[2]) / 3
