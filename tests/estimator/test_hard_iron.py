@@ -54,13 +54,43 @@ def test_heading_converges_after_the_first_turn(slow, ratio, seed):
     # without the estimate the same recording is tens of degrees off
     off = OrientationFilter(hard_iron=False).update(slow.t, slow.gyr, slow.acc, mag)
     assert _heading_rmse_deg(off.quat, slow.quat, mask) > 10.0
-    # the estimate: within a few of its 1σ (the soft iron it does not model biases it by ~1%
-    # of the field), and a few percent of the field at most
+    # the estimate: within 3 of its 1σ (which carries the soft iron it does not model), and a
+    # few percent of the field at most
     err = est.mag_hard_iron[-1] - h_true
     std = est.mag_hard_iron_std[-1]
-    assert np.all(np.abs(err) < 4 * std + 0.02 * synthetic.MAG_FIELD_UT), (err, std)
+    assert np.all(np.abs(err) < 3 * std), (err, std)
     assert np.linalg.norm(err) < 0.06 * synthetic.MAG_FIELD_UT
-    assert np.all(std < 0.02 * synthetic.MAG_FIELD_UT)
+    assert np.all(std < 0.03 * synthetic.MAG_FIELD_UT)
+
+
+@pytest.mark.parametrize("scenario", ["fast-rotation", "translation"])
+def test_the_reported_sigma_covers_the_soft_iron_bias(scenario):
+    # 2% soft iron biases h by about 1 µT and does not average away: before the consider term
+    # the 1σ shrank to 0.04 µT on fast rotation (err/σ ~20). Over seeds and magnets, every axis
+    # within 3σ at the end, and the mean squared err/σ after the first turn not above 3
+    for seed, ratio in [(0, 0.3), (1, 1.5), (2, 3.0)]:
+        rec = synthetic.generate(scenario, seed=seed)
+        mag, h_true = _with_iron(rec, ratio, seed, soft=0.02)
+        hi = HardIronEstimator()
+        out = hi.update(rec.t, rec.gyr, mag, rec.acc)
+        z = np.abs(out.h - h_true) / out.std
+        assert np.all(z[-1] < 3.0), (seed, z[-1], out.h[-1] - h_true, out.std[-1])
+        assert np.mean(z[_after_first_turn(rec)] ** 2) < 3.0
+        # and still sharp: no wider than the soft iron's own share, plus what P has left
+        assert np.all(out.std[-1] < 0.03 * synthetic.MAG_FIELD_UT)
+
+
+def test_while_the_prior_is_kept_its_sigma_carries_its_distance_from_the_estimate(slow):
+    # no magnet: the prior (0) stays in use, the sensor's own few-µT offset is not corrected.
+    # The 1σ reported for that 0 must cover the offset it leaves, as the estimate sees it
+    mag = slow.mag
+    h_true = slow.meta["truth"]["mag_bias_ut"][-1]
+    hi = HardIronEstimator()
+    out = hi.update(slow.t, slow.gyr, mag, slow.acc)
+    assert hi.status["heading_resets"] == 0
+    np.testing.assert_array_equal(out.h[-1], 0.0)
+    assert np.linalg.norm(h_true) > 2.0  # the case is not trivial
+    assert np.all(np.abs(out.h[-1] - h_true) < 3 * out.std[-1]), (h_true, out.std[-1])
 
 
 def test_offline_uses_the_whole_log(slow):
@@ -140,12 +170,17 @@ def test_seeded_by_a_calibration(slow):
     # the prior is right from the start: heading is right before the first turn as well
     assert _heading_rmse_deg(est.quat, slow.quat, slow.movement) < 3.0
     np.testing.assert_allclose(est.mag_hard_iron[0], h_true, atol=1e-9)
-    assert np.all(est.mag_hard_iron_std[0] <= 0.5 + 1e-9)
+    # the calibration's 0.2 µT (raised to 1% of the field) beside the soft iron's consider term
+    assert np.all(
+        est.mag_hard_iron_std[0] <= np.hypot(0.5, 0.02 * np.linalg.norm(mag[0] - h_true)) + 1e-9
+    )
     # the same prior for samples calibrated elsewhere (daemon, orient replay --calibration)
     g = OrientationFilter(hard_iron=True)
     g.seed_hard_iron(cal)
     out = g.update(slow.t[:10], slow.gyr[:10], slow.acc[:10], mag[:10] - h_true)
-    np.testing.assert_allclose(out.mag_hard_iron_std[0], 0.5, atol=1e-9)
+    np.testing.assert_allclose(
+        out.mag_hard_iron_std[0], np.hypot(0.5, 0.02 * np.linalg.norm(mag[0] - h_true)), atol=1e-9
+    )
 
 
 @pytest.mark.parametrize(
@@ -162,3 +197,61 @@ def test_bad_state_is_refused_with_one_line(state, match):
         HardIronEstimator().load_state(state)
     with pytest.raises(TypeError, match="hard_iron"):
         OrientationFilter(hard_iron="yes")
+
+
+@pytest.mark.parametrize(
+    "scenario,seed,ratio",
+    [
+        # a ground robot: the velocity states integrated with the old heading pulled the retaken
+        # heading back (52° off for 20 s; 11.7° RMSE after the first turn)
+        ("translation", 1, 3.0),
+        # the converged retake fell inside a world-fixed disturbance and made it the reference
+        ("magnetic-disturbance", 0, 3.0),
+        # the first block after the retake summed samples corrected by the prior (fast turns)
+        ("fast-rotation", 0, 1.5),
+    ],
+)
+def test_a_heading_retake_holds(scenario, seed, ratio):
+    # the benchmark's own magnet (benchmarks/hard_iron.py: 2% soft iron), exact truth
+    rec = synthetic.generate(scenario, seed=seed)
+    rng = np.random.default_rng([7013, seed, int(ratio * 1000)])
+    d = rng.standard_normal(3)
+    d /= np.linalg.norm(d)
+    e = 0.02 * rng.standard_normal((3, 3))
+    mag = rec.mag @ (np.eye(3) + 0.5 * (e + e.T)).T + ratio * synthetic.MAG_FIELD_UT * d
+    f = OrientationFilter(hard_iron=True)
+    est = f.update(rec.t, rec.gyr, rec.acc, mag)
+    assert f.hard_iron.status["heading_resets"] >= 1
+    assert _heading_rmse_deg(est.quat, rec.quat, _after_first_turn(rec)) < 3.0
+
+
+def test_a_state_saved_before_the_retake_clock_loads(slow):
+    # states saved before the estimator counted the time since its last re-take of f (82 numbers)
+    # load as "never re-took", and carry on as a fresh estimator would from that state
+    mag, _ = _with_iron(slow, 1.5, 1)
+    hi = HardIronEstimator()
+    hi.update(slow.t[:3000], slow.gyr[:3000], mag[:3000], slow.acc[:3000])
+    old = hi.state
+    old["vector"] = old["vector"][:82]
+    back = HardIronEstimator()
+    back.load_state(json.loads(json.dumps(old)))
+    a = hi.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
+    b = back.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
+    np.testing.assert_allclose(b.h, a.h, rtol=0, atol=1e-9)
+
+
+def test_a_ground_robot_keeps_the_vertical_it_cannot_learn():
+    # turning about the vertical only, h's vertical part is not observable and the estimate of it
+    # wanders with the field's random walk (only f + h is seen). Subtracted as it wandered, it
+    # moved the corrected field's norm and dip and the filter held the heading off as disturbed
+    # (seed 2: 14° after the first turn); the offset in use keeps it as at the last retake
+    rec = synthetic.generate("ground-hard-soft-iron", seed=2)
+    f = OrientationFilter(hard_iron=True)
+    est = f.update(rec.t, rec.gyr, rec.acc, rec.mag)
+    after = rec.t >= rec.meta["first_turn_end_s"]
+    assert _heading_rmse_deg(est.quat, rec.quat, after) < 3.0
+    assert np.mean(est.mag_disturbed[after]) < 0.2
+    # the vertical stays unknown, and its 1σ says so; the horizontal is found
+    err = est.mag_hard_iron[-1] - rec.meta["truth"]["mag_offset_ut"][-1]
+    assert np.all(np.abs(err[:2]) < 3 * est.mag_hard_iron_std[-1, :2])
+    assert est.mag_hard_iron_std[-1, 2] > abs(err[2]) / 3
