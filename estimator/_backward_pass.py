@@ -8,7 +8,7 @@ process noise (`_kernel.process_noise`), so it costs no memory. Within a block t
     P⁺_{k}  --F1, Q-->  P_a  --(velocity/position prior updates)-->  --F23 (no noise)-->
             --(rest, magnetometer updates)-->  P⁺_{k+1}  (then dx_{k+1} is injected)
 
-with F1 = I − (∫R dt) on (φ rows, δb columns) and F23 the kinematic velocity/position transition. An
+with F1 = I − (∫R dt) on (φ rows, δb columns) and − (∫R [ω]× dt) on (φ rows, δm columns) and F23 the kinematic velocity/position transition. An
 update does not change the smoothed estimate of the state it acts on, so the backward step over a
 block is: x_c = e_{k+1} + dx_{k+1} (smoothed error relative to the forward nominal before injection),
 x_a = F23⁻¹ x_c, e_k = C x_a with C = P⁺_k F1ᵀ P_a⁻¹, and P^s_k = P⁺_k + C (F23⁻¹ P^s_{k+1} F23⁻ᵀ − P_a) Cᵀ.
@@ -34,9 +34,11 @@ from ._layout import (
     R_ROT,
     R_ROT2,
     R_SI,
+    R_SW,
     R_T,
     X_B,
     X_BA,
+    X_M,
     X_P,
     X_V,
 )
@@ -104,6 +106,7 @@ def _propagated(p, row, Pp, nx, F, tmp, out):
         tmp[k, k] += g
         for j in range(3):
             F[k, X_B + j] = -row[R_SI + 3 * k + j]
+            F[k, X_M + j] = -row[R_SW + 3 * k + j]
     # out = F tmp, then F out Fᵀ's second half, via tmp
     for i in range(nx):
         for j in range(nx):
@@ -310,10 +313,19 @@ def rts(p, rec, nrec, nx, t, q, b, std, cov, ih):
                         Pp[i, X_B] * row[R_SI + 3 * a_]
                         + Pp[i, X_B + 1] * row[R_SI + 3 * a_ + 1]
                         + Pp[i, X_B + 2] * row[R_SI + 3 * a_ + 2]
+                        + Pp[i, X_M] * row[R_SW + 3 * a_]
+                        + Pp[i, X_M + 1] * row[R_SW + 3 * a_ + 1]
+                        + Pp[i, X_M + 2] * row[R_SW + 3 * a_ + 2]
                     )
                 _solve(L, nx, v)
                 for j in range(nx):
                     C[i, j] = v[j]
+            # the gyro misalignment is not smoothed (a consider state here): the forward pass
+            # learns it in quiet blocks only, and back through motion it would run as it does
+            # forward (`_kernel._hold_misalignment`)
+            for i in range(X_M, X_M + 3):
+                for j in range(nx):
+                    C[i, j] = 0.0
             for i in range(nx):
                 a = 0.0
                 for k in range(nx):

@@ -75,6 +75,7 @@ from ._layout import (
     P_MAG_REF_TAU,
     P_MAG_REJECT_FACTOR,
     P_MAX_GAP,
+    P_MIS_INIT,
     P_POS_STD,
     P_POS_TAU,
     P_PREDICT_AHEAD,
@@ -104,9 +105,11 @@ from ._layout import (
     R_ROT,
     R_ROT2,
     R_SI,
+    R_SW,
     R_T,
     X_B,
     X_BA,
+    X_M,
     X_P,
     X_V,
 )
@@ -119,8 +122,9 @@ def _update_1(st, x, h, y, r, tilt_ok, nx):
     """Scalar Kalman update y = h·x + v, var(v) = r, on the error mean x (NX) and st.P.
 
     h holds the measurement row in h[:NX]; h[NX:] is scratch for P h. If tilt_ok is False the gain
-    on φx, φy is zeroed (heading-only correction) and P is updated in Joseph form, which stays
-    correct for any gain. Returns y²/S.
+    on φx, φy is zeroed (heading-only correction); if tilt_ok is False or st.mis_held, the gain on
+    the gyro misalignment is zeroed (it is then a consider state: `_hold_misalignment`). With a
+    gain zeroed P is updated in Joseph form, which stays correct for any gain. Returns y²/S.
     """
     for i in range(nx):
         a = 0.0
@@ -138,19 +142,21 @@ def _update_1(st, x, h, y, r, tilt_ok, nx):
         return 0.0
     innov = y - hx
     inv = 1.0 / sv
-    if tilt_ok:
+    if tilt_ok and not st.mis_held:
         for i in range(nx):
             ki = h[NX + i] * inv
             for j in range(nx):
                 st.P[i, j] -= ki * h[NX + j]
             x[i] += ki * innov
     else:
-        # K = Ph/S with K[φx] = K[φy] = 0;  Joseph: P' = P − K(Ph)^T − (Ph)K^T + K K^T S
+        # K = Ph/S with K[φx] = K[φy] = 0 (not tilt_ok) and K[δm] = 0;
+        # Joseph: P' = P − K(Ph)^T − (Ph)K^T + K K^T S
+        t0 = 0 if tilt_ok else 2
         for i in range(nx):
-            ki = 0.0 if i < 2 else h[NX + i] * inv
+            ki = 0.0 if i < t0 or X_M <= i < X_M + 3 else h[NX + i] * inv
             pi = h[NX + i]
             for j in range(nx):
-                kj = 0.0 if j < 2 else h[NX + j] * inv
+                kj = 0.0 if j < t0 or X_M <= j < X_M + 3 else h[NX + j] * inv
                 st.P[i, j] += -ki * h[NX + j] - pi * kj + ki * kj * sv
             x[i] += ki * innov
     return innov * innov / sv
@@ -173,8 +179,10 @@ def _init_covariance(st, p, heading_known):
     st.P[X_V, X_V] = vv
     st.P[X_V + 1, X_V + 1] = vv
     av = p[P_ACC_BIAS_INIT] ** 2
+    mv = p[P_MIS_INIT] ** 2
     for k in range(3):
         st.P[X_BA + k, X_BA + k] = av
+        st.P[X_M + k, X_M + k] = mv
     pv = p[P_POS_STD] ** 2
     st.P[X_P, X_P] = pv
     st.P[X_P + 1, X_P + 1] = pv
@@ -205,6 +213,7 @@ def _reset_block(blk):
     for i in range(3):
         for j in range(3):
             blk.int_r[i, j] = 0.0
+            blk.int_rw[i, j] = 0.0
     blk.rest_gyr_count = 0
     blk.rest_gyr_s = 0.0
     blk.acc_count = 0
@@ -234,22 +243,32 @@ def process_noise(p, T, rot, rot2):
 
 @kernel
 def _propagate(st, blk, p, x, nx):
-    """φ' = φ − S δb over the block; add process noise. (x is zero here.)"""
+    """φ' = φ − S δb − W δm over the block (S = ∫R dt, W = ∫R [ω]× dt: the bias's and the gyro
+    misalignment's transitions); add process noise. (x is zero here.)"""
     T = blk.time_s
-    # rows φ: M = Φ P  (only rows 0..2 change): M_φ· = P_φ· − S P_b·
+    _hold_misalignment(st, T)
+    # rows φ: M = Φ P  (only rows 0..2 change): M_φ· = P_φ· − S P_b· − W P_m·
     for i in range(3):
         si0 = blk.int_r[i, 0]
         si1 = blk.int_r[i, 1]
         si2 = blk.int_r[i, 2]
+        wi0 = blk.int_rw[i, 0]
+        wi1 = blk.int_rw[i, 1]
+        wi2 = blk.int_rw[i, 2]
         for j in range(nx):
-            st.P[i, j] -= si0 * st.P[3, j] + si1 * st.P[4, j] + si2 * st.P[5, j]
-    # columns φ: P' = M Φ^T: M_·φ − M_·b S^T
+            st.P[i, j] -= si0 * st.P[X_B, j] + si1 * st.P[X_B + 1, j] + si2 * st.P[X_B + 2, j]
+            st.P[i, j] -= wi0 * st.P[X_M, j] + wi1 * st.P[X_M + 1, j] + wi2 * st.P[X_M + 2, j]
+    # columns φ: P' = M Φ^T: M_·φ − M_·b S^T − M_·m W^T
     for j in range(3):
         sj0 = blk.int_r[j, 0]
         sj1 = blk.int_r[j, 1]
         sj2 = blk.int_r[j, 2]
+        wj0 = blk.int_rw[j, 0]
+        wj1 = blk.int_rw[j, 1]
+        wj2 = blk.int_rw[j, 2]
         for i in range(nx):
-            st.P[i, j] -= st.P[i, 3] * sj0 + st.P[i, 4] * sj1 + st.P[i, 5] * sj2
+            st.P[i, j] -= st.P[i, X_B] * sj0 + st.P[i, X_B + 1] * sj1 + st.P[i, X_B + 2] * sj2
+            st.P[i, j] -= st.P[i, X_M] * wj0 + st.P[i, X_M + 1] * wj1 + st.P[i, X_M + 2] * wj2
     # scale/misalignment errors: attitude variance grows with the angle turned (rad² per rad)
     # and a scale error s makes a rate error s ω, coloured (correlation time τ_s): as white noise
     # of density 2 σ_s² τ_s |ω|², which matters at spin rates (0.3 % of 1300 °/s is 4 °/s)
@@ -263,6 +282,22 @@ def _propagate(st, blk, p, x, nx):
     st.P[X_P + 1, X_P + 1] += qp
     for k in range(3):
         st.P[X_BA + k, X_BA + k] += qa
+
+
+@kernel
+def _hold_misalignment(st, T):
+    """Whether this block's corrections may move the gyro-misalignment estimate (st.mis_held).
+
+    Only a block throughout which the sensor was quiet (below the rest detector's thresholds:
+    steady, whatever its rate) teaches it. In motion, an acceleration the priors do not explain
+    reads as tilt, and where it comes with the turn (a swing) it is a misalignment's signature:
+    on BROAD's translation trials the estimate ran to 5° against a prior of 0.5°. There it is a
+    consider state: its covariance still widens the attitude's, but it is not updated.
+    T: the block's duration, s."""
+    # (with no uncertainty left in it, as in a state saved before these states, there is
+    # nothing to hold: the plain update then gives what it gave before, to the bit)
+    pm = st.P[X_M, X_M] + st.P[X_M + 1, X_M + 1] + st.P[X_M + 2, X_M + 2]
+    st.mis_held = st.rest_quiet_s < T and pm > 0.0
 
 
 @kernel
@@ -529,6 +564,7 @@ def _rec_begin(blk, rec, rec_n, i, nx):
     for a in range(3):
         for b in range(3):
             row[R_SI + 3 * a + b] = blk.int_r[a, b]
+            row[R_SW + 3 * a + b] = blk.int_rw[a, b]
     for k in range(3):
         row[R_A + k] = blk.int_rf[k]
         row[R_A2 + k] = blk.int2_rf[k]
@@ -738,11 +774,16 @@ def _inject(st, blk, p, x, T):
     st.position[1] += x[X_P + 1]
     for k in range(3):
         st.acc_bias[k] += x[X_BA + k]
+        # within the linearisation's reach (a gyro turned by more is a mounting error)
+        st.gyro_misalign[k] = max(-_MIS_MAX, min(_MIS_MAX, st.gyro_misalign[k] + x[X_M + k]))
     if at_bound:
         # a bias held at its bound is wrong by the excess: counted and flagged, never silent
         st.bias_at_bound_s += T
         return FLAG_BIAS_AT_BOUND
     return 0
+
+
+_MIS_MAX = 0.1  # rad (5.7°): the bound of the gyro-misalignment estimate
 
 
 @kernel
@@ -1223,10 +1264,17 @@ def _advance_time(st, ti):
 
 @kernel(inline="always")
 def _integrate_gyro(st, blk, r, q0, q1, q2, q3, gx, gy, gz, dt):
-    """q ← q ⊗ Exp((ω − b) dt), with the block's ∫R dt and angles turned. Returns q."""
-    wx = gx - st.gyro_bias[0]
-    wy = gy - st.gyro_bias[1]
-    wz = gz - st.gyro_bias[2]
+    """q ← q ⊗ Exp(ω dt), ω = (I + [m]×)(ω_meas − b) (m: the gyro's misalignment), with the
+    block's ∫R dt, ∫R [ω]× dt and angles turned. Returns q."""
+    ux = gx - st.gyro_bias[0]
+    uy = gy - st.gyro_bias[1]
+    uz = gz - st.gyro_bias[2]
+    m0 = st.gyro_misalign[0]
+    m1 = st.gyro_misalign[1]
+    m2 = st.gyro_misalign[2]
+    wx = ux + m1 * uz - m2 * uy
+    wy = uy + m2 * ux - m0 * uz
+    wz = uz + m0 * uy - m1 * ux
     rx = wx * dt
     ry = wy * dt
     rz = wz * dt
@@ -1242,9 +1290,16 @@ def _integrate_gyro(st, blk, r, q0, q1, q2, q3, gx, gy, gz, dt):
         r2 = r[3 * row + 2]
         # row of R [r]x is (row × r); row of R r r^T is (row·r) r^T
         dot = r0 * rx + r1 * ry + r2 * rz
-        blk.int_r[row, 0] += c0 * r0 + ca * (r1 * rz - r2 * ry) + cb * dot * rx
-        blk.int_r[row, 1] += c0 * r1 + ca * (r2 * rx - r0 * rz) + cb * dot * ry
-        blk.int_r[row, 2] += c0 * r2 + ca * (r0 * ry - r1 * rx) + cb * dot * rz
+        k0 = r1 * rz - r2 * ry
+        k1 = r2 * rx - r0 * rz
+        k2 = r0 * ry - r1 * rx
+        blk.int_r[row, 0] += c0 * r0 + ca * k0 + cb * dot * rx
+        blk.int_r[row, 1] += c0 * r1 + ca * k1 + cb * dot * ry
+        blk.int_r[row, 2] += c0 * r2 + ca * k2 + cb * dot * rz
+        # ∫R [ω]× dt ≈ Σ R [r]× (R at the step's start: the rest is second order in m)
+        blk.int_rw[row, 0] += k0
+        blk.int_rw[row, 1] += k1
+        blk.int_rw[row, 2] += k2
     q0, q1, q2, q3 = qmul(q0, q1, q2, q3, dq0, dq1, dq2, dq3)
     q0, q1, q2, q3 = qrenorm(q0, q1, q2, q3)
     blk.turned += th

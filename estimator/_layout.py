@@ -6,17 +6,36 @@ Kept apart so that `filter.py` can name state entries without importing the comp
 
 from __future__ import annotations
 
-# ---- error state (13): world-aligned attitude error phi (R_true = Exp(phi) R), body gyro bias error,
-# horizontal world velocity error, horizontal world position error, body accelerometer bias error.
-# phi = R δθ, so the local right error is δθ = R^T phi. The accelerometer bias comes last: while it
-# is off (zero prior and random walk) its rows and columns of P stay exactly zero, and the kernel's
-# covariance loops run over the first NX - 3 states only.
-NX = 13
+# ---- error state (16): world-aligned attitude error phi (R_true = Exp(phi) R), body gyro bias error,
+# horizontal world velocity error, horizontal world position error, the gyro's misalignment error
+# (the small rotation of the gyro's axes against the accelerometer's, body frame, rad), body
+# accelerometer bias error. phi = R δθ, so the local right error is δθ = R^T phi. The accelerometer
+# bias comes last: while it is off (zero prior and random walk) its rows and columns of P stay
+# exactly zero, and the kernel's covariance loops run over the first NX - 3 states only.
+NX = 16
 X_PHI = 0
 X_B = 3
 X_V = 6
 X_P = 8
-X_BA = 10
+X_M = 10
+X_BA = 13
+# saved states before the misalignment states (versions up to 6) carry a (13, 13) covariance over
+# [phi, b, v, p, ba]: `expanded_covariance` moves it into the present layout
+OLD_NX = 13
+
+
+def expanded_covariance(flat):
+    """A flat (OLD_NX²) covariance of a state saved before the misalignment states, as a flat
+    (NX²) one: the acc-bias block moved to X_BA, the misalignment's rows and columns zero (it is
+    then never estimated for that run)."""
+    import numpy as np
+
+    old = np.asarray(flat, dtype=np.float64).reshape(OLD_NX, OLD_NX)
+    idx = list(range(X_M)) + list(range(X_BA, NX))
+    new = np.zeros((NX, NX))
+    new[np.ix_(idx, idx)] = old
+    return new.reshape(-1)
+
 
 # ---- parameter vector: P_<NAME> = its index, NPARAM its length. Derived from the declarations in
 # `params.py` (each parameter names the slot it fills, in declaration order; all SI), so that a
@@ -86,6 +105,8 @@ FIELDS = (
     ("state", "acc_noise_var", "acc_noise_var", (), F8, "the same for the accelerometer, (m/s²)²"),
     ("state", "rest_acc_anchor", "rest_acc_anchor", (3,), F8, "the low-passed accelerometer when the sensor last counted as still, m/s²"),
     ("state", "rest_anchor_s", "rest_anchor_s", (), F8, "s the low-passed accelerometer has stayed near its anchor while quiet"),
+    ("state", "mis_held", "gyro_misalignment_held", (), BOOL, "this block's corrections leave the gyro misalignment alone (not quiet throughout)"),
+    ("state", "gyro_misalign", "gyro_misalignment_rad", (3,), F8, "the gyro's axes' small rotation against the accelerometer's: ω ← ω + m × ω, rad"),
     ("state", "P", "covariance", (NX, NX), F8, "error covariance"),
     ("block", "time_s", "block_s", (), F8, "elapsed time, s"),
     ("block", "int_rf", "block_int_rf", (3,), F8, "Σ R f dt, m/s"),
@@ -99,6 +120,7 @@ FIELDS = (
     ("block", "mag_count", "block_mag_count", (), I8, "valid mag count"),
     ("block", "int2_rf", "block_int2_rf", (3,), F8, "∬ R f dt², m"),
     ("block", "turned_sq", "block_turned_sq", (), F8, "Σ |ω|² dt, rad²/s"),
+    ("block", "int_rw", "block_int_rw", (3, 3), F8, "∫ R [ω]× dt (ω less the bias), rad: the misalignment's transition"),
     ("block", "quiet_beyond_bound", "block_quiet_beyond_bound", (), BOOL, "quiet but with a low-passed rate beyond the bias bound"),
     ("cache", "dt", "cache_dt", (), F8, "the dt of the two coefficients below, s"),
     ("cache", "rest_alpha", "cache_rest_alpha", (), F8, "rest low-pass coefficient for dt"),
@@ -143,10 +165,10 @@ V5_LAYOUT = (
     ("last_good_gyr", 3), ("bias_at_bound_s", 1), ("relevel_disagree_s", 1), ("relevels", 1),
     ("block_quiet_beyond_bound", 1), ("prev_gyr", 3), ("prev_acc", 3), ("gyr_noise_var", 1),
     ("acc_noise_var", 1), ("rest_acc_anchor", 3), ("rest_anchor_s", 1), ("cache_noise_alpha", 1),
-    ("covariance", NX * NX),
+    ("covariance", OLD_NX * OLD_NX),
 )  # fmt: skip
 V5_COVARIANCE_AT = 102
-V5_LENGTH = V5_COVARIANCE_AT + NX * NX
+V5_LENGTH = V5_COVARIANCE_AT + OLD_NX * OLD_NX
 # the slots version 5 added (saved name: width), all just before the covariance; a version-4
 # vector migrates with these at zero (for validators: none of them is a quaternion or a covariance)
 V5_ADDED = {
@@ -177,7 +199,8 @@ R_A2 = 15  # 3: ∬R f dt²
 R_ROT = 18  # Σ|ω| dt, rad
 R_ROT2 = 19  # Σ|ω|² dt, rad²/s
 R_GINFL = 20  # attitude variance added by unusable gyro samples in the block, rad²
-R_DX = 21  # nx: injected error mean
+R_SW = 21  # 9: ∫R [ω]× dt (the misalignment's transition)
+R_DX = 30  # nx: injected error mean
 
 # ---- per-sample flag bits
 FLAG_ACC_REJECTED = 1  # velocity-prior (gravity) update down-weighted by the innovation gate

@@ -194,9 +194,15 @@ class OrientationFilter:
 
     @property
     def covariance(self) -> np.ndarray:
-        """(13, 13) error covariance over [φ (world-aligned attitude, rad), δb (rad/s), δv_xy (m/s),
-        δp_xy (m), δb_acc (m/s²)]."""
+        """(16, 16) error covariance over [φ (world-aligned attitude, rad), δb (rad/s), δv_xy (m/s),
+        δp_xy (m), δm (the gyro's misalignment, rad), δb_acc (m/s²)]."""
         return self._st["P"].copy()
+
+    @property
+    def gyro_misalignment(self) -> np.ndarray:
+        """(3,) rad: the estimated small rotation of the gyro's axes against the accelerometer's
+        (the rate used is ω + m × ω, ω less the bias)."""
+        return self._st["gyro_misalign"].copy()
 
     @property
     def counts(self) -> dict[str, int | float]:
@@ -399,6 +405,8 @@ def field_values(fields: Any) -> dict[str, np.ndarray]:
             v = np.asarray(fields[name], dtype=np.float64)
         except (TypeError, ValueError, OverflowError):
             raise ValueError(f"state field '{name}' must be numbers") from None
+        if name == "covariance" and v.shape == (L.OLD_NX * L.OLD_NX,):
+            v = L.expanded_covariance(v)  # saved before the misalignment states
         if v.shape != ((n,) if n > 1 else ()):
             want = "a number" if n == 1 else f"a list of {n} numbers"
             raise ValueError(f"state field '{name}' must be {want}, got shape {v.shape}")
@@ -416,7 +424,7 @@ def _migrated_values(value: Any, old_s_p: int) -> dict[str, np.ndarray]:
     except (TypeError, ValueError, OverflowError):
         raise ValueError("state['vector'] must be a list of numbers") from None
     new_s_p = L.V5_COVARIANCE_AT
-    migrated = old_s_p != new_s_p and vec.shape == (old_s_p + L.NX * L.NX,)
+    migrated = old_s_p != new_s_p and vec.shape == (old_s_p + L.OLD_NX * L.OLD_NX,)
     if migrated:
         vec = np.concatenate([vec[:old_s_p], np.zeros(new_s_p - old_s_p), vec[old_s_p:]])
     if vec.shape != (L.V5_LENGTH,):
@@ -426,6 +434,9 @@ def _migrated_values(value: Any, old_s_p: int) -> dict[str, np.ndarray]:
     for name, n in L.V5_LAYOUT:
         values[name] = vec[at : at + n].copy()
         at += n
+    values["covariance"] = L.expanded_covariance(values["covariance"])
+    for name in L.SAVED.keys() - values.keys():  # fields added after version 5 start at 0
+        values[name] = np.zeros(_width(name))
     if migrated:
         _restart_caches(values)
     return values

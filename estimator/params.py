@@ -129,6 +129,28 @@ class FilterParams:
         slot="P_GYR_SCALE_STD",
         doc="≈ relative error × 1 rad.",
     )
+    estimate_gyro_misalignment: bool = _switch(
+        True,
+        "estimate the small rotation of the gyro's axes against the accelerometer's (three "
+        "states, observable while the sensor turns)",
+        "real logs (an uncalibrated hobby IMU turning about the vertical)",
+        legacy_off={},
+        doc="A gyro whose axes are turned by m against the accelerometer's reads a steady turn "
+        "about the vertical as a turn about an axis tilted by m: the tilt error then grows to "
+        "2 m sin(θ/2) over a turn of θ, coherently (no random walk per angle turned describes "
+        "it). As states, the filter learns m from gravity in the first turns and then "
+        "integrates ω + m × ω.",
+    )
+    gyro_misalignment_std_rad: float = _param(
+        0.2 * _DEG,
+        "prior 1σ per axis of that rotation (with estimate_gyro_misalignment)",
+        "real logs and BROAD leave-one-group-out (docs/filter.md): the Phidgets and Fusion logs "
+        "need >= 0.2° to beat VQF (fitted there: 0.85° and 0.5°); BROAD's objective picks 0.3° "
+        "in 4 of 6 folds and 0 in 2 (causal 6D +0.4 % at 0.2°, +2 % at 0.3°); 0.2° is the "
+        "smallest that serves both",
+        slot="P_MIS_INIT",
+        kernel=lambda p: p.gyro_misalignment_std_rad if p.estimate_gyro_misalignment else 0.0,
+    )
     gyro_scale_noise: bool = _switch(
         False,
         "rate-proportional attitude noise for a gyro whose scale is not calibrated",

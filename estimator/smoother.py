@@ -46,6 +46,10 @@ def smooth(
     """
     t, gyr, acc, mag = check_inputs(t, gyr, acc, mag)
     n = t.shape[0]
+    # The gyro misalignment is a consider state wherever the forward pass holds it (in motion),
+    # and the RTS pass over consider states misweights the heading (BROAD offline 9D 1.41° →
+    # 1.84° with it on at 0.5°): the smoother leaves it off unless asked.
+    params.setdefault("estimate_gyro_misalignment", False)
     fwd = OrientationFilter(hard_iron=False, **params)
     if checked_calibration(calibration) is not None:
         gyr, acc, mag = calibrated(calibration, fwd.params, gyr, acc, mag)

@@ -416,8 +416,10 @@ def test_synthetic_smooth_motion_inclination_rmse_below_half_degree():
 
 
 def _slow_reference(seed):
+    # without the gyro-misalignment states: learning it in the slow turns lowers this reference
+    # (seed 0: 0.34° → 0.27°), which would tighten the bound below for no reason of the spin's
     rec = generate("slow-rotation", seed=seed, sensor=ACC_CALIBRATED)
-    out = OrientationFilter().update(rec.t, rec.gyr, rec.acc)
+    out = OrientationFilter(estimate_gyro_misalignment=False).update(rec.t, rec.gyr, rec.acc)
     return _rms(incl_deg(out.quat, rec.quat)[rec.movement])
 
 
@@ -507,7 +509,8 @@ def test_synthetic_magnetic_disturbance_every_interval_held(seed):
 def test_older_state_versions_are_migrated(version, end):
     # version 2 (before the magnetometer-consistency slots) and 3 (before the motion-intensity
     # factors) are still restored: the missing slots start from zero
-    from tests.estimator.v5_layout import v5_offset, v5_vector
+    from estimator import _layout as L
+    from tests.estimator.v5_layout import old_block, v5_offset, v5_vector
 
     t = np.arange(400) / 100.0
     sig = simulate(np.zeros((t.size, 3)), t, seed=5)
@@ -522,7 +525,8 @@ def test_older_state_versions_are_migrated(version, end):
         "vector": [float(v) for v in np.concatenate([vec[:cut], vec[cov:]])],
     }
     g = OrientationFilter.from_state(old)
-    np.testing.assert_allclose(g.covariance, f.covariance)
+    np.testing.assert_allclose(old_block(g.covariance), old_block(f.covariance))
+    assert not g.covariance[L.X_M : L.X_M + 3].any()  # no misalignment states then
     np.testing.assert_array_equal(g.quat, f.quat)
     out = g.update(t[200:], sig["gyr"][200:], sig["acc"][200:], sig["mag"][200:])
     assert np.all(np.isfinite(out.quat))

@@ -95,8 +95,14 @@ def test_the_field_list_names_every_field_of_the_record_once():
     saved = [f[2] for f in L.FIELDS if f[2] is not None]
     assert len(set(saved)) == len(saved) == len(L.SAVED)
     widths = {name: int(np.prod(shape, dtype=int)) for name, (_, _, shape) in L.SAVED.items()}
-    assert widths == dict(L.V5_LAYOUT)
-    assert sum(widths.values()) == L.V5_LENGTH
+    # since version 5: the gyro misalignment's fields, and its states in the covariance
+    added = {"gyro_misalignment_rad": 3, "gyro_misalignment_held": 1, "block_int_rw": 9}
+    assert {k: widths.pop(k) for k in added} == added
+    assert widths.pop("covariance") == L.NX * L.NX
+    v5 = dict(L.V5_LAYOUT)
+    assert v5.pop("covariance") == L.OLD_NX * L.OLD_NX
+    assert widths == v5
+    assert sum(widths.values()) + L.OLD_NX * L.OLD_NX == L.V5_LENGTH
     assert {f[0] for f in L.FIELDS if f[2] is None} == {"work"}  # scratch is not saved
 
 
@@ -105,7 +111,7 @@ def test_counts_and_flags_are_integers(saved_states):
     counts = {"skipped_gyr", "skipped_acc", "skipped_mag", "gaps", "relevels", "block_flags"}
     counts |= {"block_rest_gyr_count", "block_acc_count", "block_mag_count"}
     flags = {"initialised", "heading_from_mag", "at_rest", "rest_lowpass_seeded"}
-    flags |= {"mag_disturbed", "block_quiet_beyond_bound"}
+    flags |= {"mag_disturbed", "block_quiet_beyond_bound", "gyro_misalignment_held"}
     assert {k for k, v in kinds.items() if v == "i"} == counts
     assert {k for k, v in kinds.items() if v == "b"} == flags
     for st in saved_states:

@@ -146,7 +146,7 @@ def test_state_of_version_4_migrates():
     f = OrientationFilter()
     f.update(rec.t[:500], rec.gyr[:500], rec.acc[:500])
     from estimator import _layout as L
-    from tests.estimator.v5_layout import v5_offset, v5_vector
+    from tests.estimator.v5_layout import old_block, v5_offset, v5_vector
 
     state = f.state
     vec = [float(v) for v in v5_vector(state["fields"])]
@@ -156,7 +156,8 @@ def test_state_of_version_4_migrates():
     g = OrientationFilter.from_state(old)
     assert g.counts["relevels"] == 0 and g.counts["bias_at_bound_s"] == 0
     np.testing.assert_array_equal(g.quat, f.quat)
-    np.testing.assert_array_equal(g.covariance, f.covariance)
+    np.testing.assert_array_equal(old_block(g.covariance), old_block(f.covariance))
+    assert not g.covariance[L.X_M : L.X_M + 3].any()  # no misalignment states then
     assert sum(L.V5_ADDED.values()) == cov - cut
 
 
