@@ -106,7 +106,8 @@ def _propagated(p, row, Pp, nx, F, tmp, out):
         tmp[k, k] += g
         for j in range(3):
             F[k, X_B + j] = -row[R_SI + 3 * k + j]
-            F[k, X_M + j] = -row[R_SW + 3 * k + j]
+            if nx > X_M:
+                F[k, X_M + j] = -row[R_SW + 3 * k + j]
     # out = F tmp, then F out Fᵀ's second half, via tmp
     for i in range(nx):
         for j in range(nx):
@@ -313,17 +314,20 @@ def rts(p, rec, nrec, nx, t, q, b, std, cov, ih):
                         Pp[i, X_B] * row[R_SI + 3 * a_]
                         + Pp[i, X_B + 1] * row[R_SI + 3 * a_ + 1]
                         + Pp[i, X_B + 2] * row[R_SI + 3 * a_ + 2]
-                        + Pp[i, X_M] * row[R_SW + 3 * a_]
-                        + Pp[i, X_M + 1] * row[R_SW + 3 * a_ + 1]
-                        + Pp[i, X_M + 2] * row[R_SW + 3 * a_ + 2]
                     )
+                    if nx > X_M:
+                        v[a_] -= (
+                            Pp[i, X_M] * row[R_SW + 3 * a_]
+                            + Pp[i, X_M + 1] * row[R_SW + 3 * a_ + 1]
+                            + Pp[i, X_M + 2] * row[R_SW + 3 * a_ + 2]
+                        )
                 _solve(L, nx, v)
                 for j in range(nx):
                     C[i, j] = v[j]
             # the gyro misalignment is not smoothed (a consider state here): the forward pass
             # learns it in quiet blocks only, and back through motion it would run as it does
             # forward (`_kernel._hold_misalignment`)
-            for i in range(X_M, X_M + 3):
+            for i in range(X_M, min(X_M + 3, nx)):
                 for j in range(nx):
                     C[i, j] = 0.0
             for i in range(nx):

@@ -589,8 +589,11 @@ def _rec_end(st, rec, rec_n, x, nx):
 
 @kernel
 def nx_used(p):
-    # with the accelerometer bias off its rows/columns of P are exactly zero: skip them
-    return NX if (p[P_ACC_BIAS_INIT] > 0.0 or p[P_ACC_BIAS_RW] > 0.0) else NX - 3
+    # with the accelerometer bias off its rows/columns of P are exactly zero: skip them, and the
+    # gyro misalignment's too when it is off as well (no prior: its rows stay zero)
+    if p[P_ACC_BIAS_INIT] > 0.0 or p[P_ACC_BIAS_RW] > 0.0:
+        return NX
+    return NX - 3 if p[P_MIS_INIT] > 0.0 else NX - 6
 
 
 # ---- the block update: covariance work and corrections, once per `update_period_s`

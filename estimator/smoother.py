@@ -30,8 +30,9 @@ def smooth(
     gyro bias, velocity, position, and the accelerometer bias if enabled); then a compiled
     Rauch-Tung-Striebel backward pass over those blocks smooths the whole error state, so the bias
     and the motion states carry future information back to the attitude. The correction is
-    interpolated between block ends. Extra memory: one record of 86 doubles per block of
-    `update_period_s` (0.06 s): about 58 bytes per sample at 200 Hz, 115 at 100 Hz.
+    interpolated between block ends. Extra memory: one record of 95 doubles per block of
+    `update_period_s` (0.06 s): about 63 bytes per sample at 200 Hz, 127 at 100 Hz (134 doubles
+    with estimate_gyro_misalignment on).
 
     Args:
         t: (N,) s, as `OrientationFilter.update`.
