@@ -25,6 +25,7 @@ import numpy as np
 from ._jit_cache import kernel
 from ._kernel import heading_consider_var, process_noise, tilt_consider_var
 from ._layout import (
+    P_TILT_CONS_T,
     R_A,
     R_A2,
     R_BREAK,
@@ -202,16 +203,22 @@ def _solve(L, nx, v):
 
 
 @kernel
-def _local_std(q, i, P, out, cv, ch):
-    """out = sqrt(diag(Rᵀ (P_φφ + diag(cv, cv, ch)) R)) with R = R(q[i]) (cv, ch: the kernel's
-    tilt_consider_var and, where the heading came from the magnetometer, heading_consider_var)."""
+def _local_std(q, i, P, out, tc, ch):
+    """out = sqrt(diag(Rᵀ (P_φφ + C) R)) with R = R(q[i]), C = the tilt consider covariance tc[i]
+    (world xx, yy, xy: `tilt_consider_two_sided`) and ch on z (where the heading came from the
+    magnetometer, heading_consider_var)."""
     r = qrotmat(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
+    cxx = tc[i, 0]
+    cyy = tc[i, 1]
+    cxy = tc[i, 2]
     for c in range(3):
         r0 = r[c]
         r1 = r[3 + c]
         r2 = r[6 + c]
         v = (
-            cv * (r0 * r0 + r1 * r1)
+            cxx * r0 * r0
+            + cyy * r1 * r1
+            + 2.0 * cxy * r0 * r1
             + ch * r2 * r2
             + (
                 r0 * (P[0, 0] * r0 + P[0, 1] * r1 + P[0, 2] * r2)
@@ -223,13 +230,13 @@ def _local_std(q, i, P, out, cv, ch):
 
 
 @kernel
-def _world_cov(P, cov, i, cv, ch):
-    """cov[i] = P_φφ + diag(cv, cv, ch), packed (xx, yy, zz, xy, xz, yz): the attitude error's
-    covariance about the world's axes, rad² (as the kernel's `_write_cov`)."""
-    cov[i, 0] = P[0, 0] + cv
-    cov[i, 1] = P[1, 1] + cv
+def _world_cov(P, cov, i, tc, ch):
+    """cov[i] = P_φφ + C, packed (xx, yy, zz, xy, xz, yz): the attitude error's covariance about
+    the world's axes, rad² (as the kernel's `_write_cov`; C: tc[i] on x, y and ch on z)."""
+    cov[i, 0] = P[0, 0] + tc[i, 0]
+    cov[i, 1] = P[1, 1] + tc[i, 1]
     cov[i, 2] = P[2, 2] + ch
-    cov[i, 3] = 0.5 * (P[0, 1] + P[1, 0])
+    cov[i, 3] = 0.5 * (P[0, 1] + P[1, 0]) + tc[i, 2]
     cov[i, 4] = 0.5 * (P[0, 2] + P[2, 0])
     cov[i, 5] = 0.5 * (P[1, 2] + P[2, 1])
 
@@ -249,13 +256,54 @@ def _apply(q, b, i, p0, p1, p2, b0, b1, b2):
 
 
 @kernel
+def tilt_consider_two_sided(p, t, q):
+    """(N, 3) rad²: the unmodelled accelerometer bias's tilt covariance (world xx, yy, xy) for the
+    smoother, σ²/g² M Mᵀ with M the world x, y rows of R(q) low-passed over tilt_consider_time_s
+    both ways (the mean of a forward and a backward exponential low-pass: a two-sided kernel, as
+    the smoothed tilt averages the bias over past and future). t (N,) s; q (N, 4), NaN before
+    the start (skipped)."""
+    n = t.shape[0]
+    out = np.zeros((n, 3))
+    c = tilt_consider_var(p)
+    tau = p[P_TILT_CONS_T]
+    m = np.zeros((n, 6))
+    for way in range(2):
+        seeded = False
+        prev_t = 0.0
+        acc = np.zeros(6)
+        for k in range(n):
+            i = k if way == 0 else n - 1 - k
+            if not (q[i, 0] == q[i, 0]):
+                continue
+            r = qrotmat(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
+            if not seeded:
+                for j in range(6):
+                    acc[j] = r[j]
+                seeded = True
+            else:
+                al = 1.0 - math.exp(-abs(t[i] - prev_t) / tau)
+                for j in range(6):
+                    acc[j] += al * (r[j] - acc[j])
+            prev_t = t[i]
+            for j in range(6):
+                m[i, j] += 0.5 * acc[j]
+    for i in range(n):
+        out[i, 0] = c * (m[i, 0] ** 2 + m[i, 1] ** 2 + m[i, 2] ** 2)
+        out[i, 1] = c * (m[i, 3] ** 2 + m[i, 4] ** 2 + m[i, 5] ** 2)
+        out[i, 2] = c * (m[i, 0] * m[i, 3] + m[i, 1] * m[i, 4] + m[i, 2] * m[i, 5])
+    return out
+
+
+@kernel
 def rts(p, rec, nrec, nx, t, q, b, std, cov, ih):
     """Smooth the forward estimate (q (N,4), b (N,3), std (N,3), cov (N,6) packed world covariance,
     overwritten) with nrec records; p is the filter's parameter vector; from sample ih on, the
     heading came from the magnetometer (its consider term applies)."""
     if nrec < 1:
         return
-    cv = tilt_consider_var(p)
+    # from the forward estimate: the smoothed one differs by a fraction of a degree, which moves
+    # this attenuation by nothing that matters
+    tc = tilt_consider_two_sided(p, t, q)
     chm = heading_consider_var(p)
     off_pp = R_DX + nx
     Ps = np.empty((nx, nx))
@@ -281,10 +329,10 @@ def rts(p, rec, nrec, nx, t, q, b, std, cov, ih):
         i0 = int(prev[R_IDX])
         # the block's last sample carries the forward estimate after injection: correct it by e
         ch = chm if i1 >= ih else 0.0
-        _local_std(q, i1, Ps, sd, cv, ch)
+        _local_std(q, i1, Ps, sd, tc, ch)
         for c in range(3):
             std[i1, c] = sd[c]
-        _world_cov(Ps, cov, i1, cv, ch)
+        _world_cov(Ps, cov, i1, tc, ch)
         _apply(q, b, i1, e[0], e[1], e[2], e[X_B], e[X_B + 1], e[X_B + 2])
         for k in range(nx):
             xc[k] = e[k] + row[R_DX + k]
@@ -344,7 +392,7 @@ def rts(p, rec, nrec, nx, t, q, b, std, cov, ih):
                     Pn[i, j] += Pp[i, j]
         # interior samples: linear interpolation of the correction between the block ends
         ch = chm if i0 >= ih else 0.0
-        _local_std(q, i0, Pn, sd, cv, ch)
+        _local_std(q, i0, Pn, sd, tc, ch)
         t0 = t[i0]
         span = t[i1] - t0
         for i in range(i0 + 1, i1):
@@ -363,7 +411,7 @@ def rts(p, rec, nrec, nx, t, q, b, std, cov, ih):
             )
             for c in range(3):
                 std[i, c] = sd[c]
-            _world_cov(Pn, cov, i, cv, ch if i >= ih else 0.0)
+            _world_cov(Pn, cov, i, tc, ch if i >= ih else 0.0)
         for k in range(nx):
             e[k] = ep[k]
         for i in range(nx):
@@ -371,8 +419,8 @@ def rts(p, rec, nrec, nx, t, q, b, std, cov, ih):
                 Ps[i, j] = Pn[i, j]
     i0 = int(rec[0, R_IDX])
     ch = chm if i0 >= ih else 0.0
-    _local_std(q, i0, Ps, sd, cv, ch)
+    _local_std(q, i0, Ps, sd, tc, ch)
     for c in range(3):
         std[i0, c] = sd[c]
-    _world_cov(Ps, cov, i0, cv, ch)
+    _world_cov(Ps, cov, i0, tc, ch)
     _apply(q, b, i0, e[0], e[1], e[2], e[X_B], e[X_B + 1], e[X_B + 2])

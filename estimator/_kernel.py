@@ -92,6 +92,7 @@ from ._layout import (
     P_REST_NOISE_FACTOR,
     P_REST_NOISE_TAU,
     P_REST_TAU,
+    P_TILT_CONS_T,
     P_UPDATE_PERIOD,
     P_VEL_STD,
     P_VEL_TAU,
@@ -186,6 +187,12 @@ def _init_covariance(st, p, heading_known):
     pv = p[P_POS_STD] ** 2
     st.P[X_P, X_P] = pv
     st.P[X_P + 1, X_P + 1] = pv
+    # the tilt consider term starts as a still sensor's (its rows are seeded at the first block)
+    c = tilt_consider_var(p)
+    st.tilt_consider[0] = c
+    st.tilt_consider[1] = c
+    st.tilt_consider[2] = 0.0
+    st.tilt_consider_fresh = True
 
 
 @kernel
@@ -247,6 +254,7 @@ def _propagate(st, blk, p, x, nx):
     misalignment's transitions); add process noise. (x is zero here.)"""
     T = blk.time_s
     _hold_misalignment(st, T)
+    _tilt_consider_lowpass(st, p, T)
     # rows φ: M = Φ P  (only rows 0..2 change): M_φ· = P_φ· − S P_b· − W P_m·
     for i in range(3):
         si0 = blk.int_r[i, 0]
@@ -282,6 +290,32 @@ def _propagate(st, blk, p, x, nx):
     st.P[X_P + 1, X_P + 1] += qp
     for k in range(3):
         st.P[X_BA + k, X_BA + k] += qa
+
+
+@kernel
+def _tilt_consider_lowpass(st, p, T):
+    """The unmodelled accelerometer bias's tilt covariance st.tilt_consider (world xx, yy, xy,
+    rad²) = σ²/g² M Mᵀ, M = the world x, y rows of R low-passed over tilt_consider_time_s (a bias
+    b, fixed in the body, tilts the estimate by its horizontal world projection averaged over the
+    tilt's memory: a still sensor keeps all of it, a turning one averages it out). A state saved
+    before this term (its rows zero, not fresh) keeps the constant σ²/g². T: the block's s."""
+    r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
+    m = st.tilt_consider_rows
+    if st.tilt_consider_fresh:
+        for a in range(2):
+            for b in range(3):
+                m[a, b] = r[3 * a + b]
+        st.tilt_consider_fresh = False
+    elif m[0, 0] == 0.0 and m[0, 1] == 0.0 and m[0, 2] == 0.0:
+        return
+    al = 1.0 - math.exp(-T / p[P_TILT_CONS_T])
+    for a in range(2):
+        for b in range(3):
+            m[a, b] += al * (r[3 * a + b] - m[a, b])
+    c = tilt_consider_var(p)
+    st.tilt_consider[0] = c * (m[0, 0] ** 2 + m[0, 1] ** 2 + m[0, 2] ** 2)
+    st.tilt_consider[1] = c * (m[1, 0] ** 2 + m[1, 1] ** 2 + m[1, 2] ** 2)
+    st.tilt_consider[2] = c * (m[0, 0] * m[1, 0] + m[0, 1] * m[1, 1] + m[0, 2] * m[1, 2])
 
 
 @kernel
@@ -1011,9 +1045,15 @@ def _store_std(st, p):
     came from the magnetometer, its constant heading error on world z."""
     r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
     c = tilt_consider_var(p)
+    cxx, cyy, cxy = st.tilt_consider[0], st.tilt_consider[1], st.tilt_consider[2]
+    moving = cxx != 0.0 or cyy != 0.0  # else a state saved before the term: the constant one
     ch = heading_consider_var(p) * st.heading_from_mag
     for i in range(3):
-        acc = c * (r[i] * r[i] + r[3 + i] * r[3 + i]) + ch * r[6 + i] * r[6 + i]
+        if moving:
+            acc = cxx * r[i] * r[i] + cyy * r[3 + i] * r[3 + i] + 2.0 * cxy * r[i] * r[3 + i]
+            acc += ch * r[6 + i] * r[6 + i]
+        else:
+            acc = c * (r[i] * r[i] + r[3 + i] * r[3 + i]) + ch * r[6 + i] * r[6 + i]
         for j in range(3):
             rji = r[3 * j + i]
             for k in range(3):
@@ -1043,10 +1083,13 @@ def _write_cov(out_cov, i, st, cv, ch):
     packed (xx, yy, zz, xy, xz, yz): P_φφ (φ is world-aligned: q_true = Exp(φ) ⊗ q, so this is
     R Σ_δθ Rᵀ of the local error) plus the unmodelled accelerometer bias's tilt variance cv on x, y
     and, once the heading came from the magnetometer (st.heading_from_mag), its constant error ch on z."""
-    out_cov[i, 0] = st.P[0, 0] + cv
-    out_cov[i, 1] = st.P[1, 1] + cv
+    cxx, cyy, cxy = cv, cv, 0.0
+    if st.tilt_consider[0] != 0.0 or st.tilt_consider[1] != 0.0:
+        cxx, cyy, cxy = st.tilt_consider[0], st.tilt_consider[1], st.tilt_consider[2]
+    out_cov[i, 0] = st.P[0, 0] + cxx
+    out_cov[i, 1] = st.P[1, 1] + cyy
     out_cov[i, 2] = st.P[2, 2] + ch * st.heading_from_mag
-    out_cov[i, 3] = st.P[0, 1]
+    out_cov[i, 3] = st.P[0, 1] + cxy
     out_cov[i, 4] = st.P[0, 2]
     out_cov[i, 5] = st.P[1, 2]
 

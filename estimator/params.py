@@ -211,6 +211,22 @@ class FilterParams:
         "consider term while estimate_acc_bias is off. Set it from `orient calibrate`'s residual.",
     )
 
+    tilt_consider_time_s: float = _param(
+        1.0,
+        "memory of the tilt for that consider term: a turning sensor averages a body-fixed bias out",
+        "NEES (docs/filter.md): BROAD causal / offline 6D means 0.92 / 1.14 at 1 s, 1.07 / 1.48 "
+        "at 3 s, 0.57 / 0.43 constant (inf); at 3 s the synthetic gimbal-lock smoother's is "
+        "2.4-2.8 (an accelerometer scale error does not average out): 1 s, the longest tried "
+        "that keeps every mean in [0.5, 2]",
+        lo_open=True,
+        inf_ok=True,
+        slot="P_TILT_CONS_T",
+        doc="The tilt error a body-fixed accelerometer bias b leaves is its horizontal world "
+        "projection R b / g averaged over the tilt's memory: the consider covariance is "
+        "σ²/g² M Mᵀ with M the world x, y rows of R low-passed over this time (one-sided "
+        "causal, two-sided offline). inf: the constant σ²/g² of a sensor that never turns.",
+    )
+
     _group("Motion model (what makes gravity observable during motion)")
     velocity_std_m_s: float = _param(
         0.15, "stationary 1σ of the horizontal velocity (Ornstein-Uhlenbeck prior)",

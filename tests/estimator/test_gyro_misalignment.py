@@ -118,7 +118,8 @@ def test_a_state_saved_before_the_misalignment_states_still_loads():
     cov = np.array(st["fields"]["covariance"]).reshape(L.NX, L.NX)
     keep = [*range(L.X_M), *range(L.X_BA, L.NX)]  # the old order: φ, b, v, p, acc bias
     st["fields"]["covariance"] = cov[np.ix_(keep, keep)].ravel().tolist()
-    for name in ("gyro_misalignment_rad", "gyro_misalignment_held", "block_int_rw"):
+    new = ("gyro_misalignment_rad", "gyro_misalignment_held", "block_int_rw")
+    for name in (*new, "tilt_consider_rows", "tilt_consider_fresh", "tilt_consider_cov"):
         del st["fields"][name]
     g = OrientationFilter(estimate_acc_bias=True)
     g.load_state(st)
@@ -128,3 +129,32 @@ def test_a_state_saved_before_the_misalignment_states_still_loads():
     assert not g.gyro_misalignment.any()
     more = g.update(t + t[-1] + 0.005, gyr, acc)
     assert np.all(np.isfinite(more.quat))
+
+
+# ---- the unmodelled accelerometer bias's tilt consider term (issue 12 item 2)
+
+
+@pytest.mark.parametrize("rate", [0.0, 90.0], ids=["still", "turning"])
+def test_the_tilt_sigma_of_an_unmodelled_acc_bias_follows_how_the_sensor_turns(rate):
+    # a 0.1 m/s² bias on body x (the consider term's own figure) is not estimated. Still, the
+    # tilt carries all of it (bias/g = 0.58°); turning about the vertical at 90 °/s its
+    # horizontal world projection turns with the sensor, and the tilt, which follows the
+    # accelerometer over about a second, carries less of it (the smoother, looking both ways,
+    # far less). The reported tilt 1σ (about world x, y) follows it and still covers it; the
+    # constant 0.58° over-covered the smoother 2-3x (BROAD's offline NEES 0.43).
+    t, gyr, acc, truth = _turning(np.zeros(3), rate_deg_s=rate, duration_s=60.0)
+    acc = acc + np.array([0.1, 0.0, 0.0])
+    keep = t > 10.0
+    for est, turned_sigma in (
+        (OrientationFilter().update(t, gyr, acc), 0.5),
+        (smooth(t, gyr, acc), 0.3),
+    ):
+        e = _tilt_error(est.quat, truth)[keep]
+        c = est.attitude_cov[keep, :2, :2]
+        err = np.rad2deg(np.linalg.norm(e, axis=1))
+        sigma = np.rad2deg(np.sqrt(0.5 * (c[:, 0, 0] + c[:, 1, 1])))
+        assert np.mean(err > 3 * sigma) == 0.0
+        if rate == 0.0:
+            assert err.mean() > 0.5 and sigma.min() > 0.55, (err.mean(), sigma.min())
+        else:
+            assert err.mean() < 0.45 and sigma.mean() < turned_sigma, (err.mean(), sigma.mean())

@@ -97,6 +97,8 @@ def test_the_field_list_names_every_field_of_the_record_once():
     widths = {name: int(np.prod(shape, dtype=int)) for name, (_, _, shape) in L.SAVED.items()}
     # since version 5: the gyro misalignment's fields, and its states in the covariance
     added = {"gyro_misalignment_rad": 3, "gyro_misalignment_held": 1, "block_int_rw": 9}
+    # and the tilt consider term's low-pass
+    added |= {"tilt_consider_rows": 6, "tilt_consider_fresh": 1, "tilt_consider_cov": 3}
     assert {k: widths.pop(k) for k in added} == added
     assert widths.pop("covariance") == L.NX * L.NX
     v5 = dict(L.V5_LAYOUT)
@@ -112,6 +114,7 @@ def test_counts_and_flags_are_integers(saved_states):
     counts |= {"block_rest_gyr_count", "block_acc_count", "block_mag_count"}
     flags = {"initialised", "heading_from_mag", "at_rest", "rest_lowpass_seeded"}
     flags |= {"mag_disturbed", "block_quiet_beyond_bound", "gyro_misalignment_held"}
+    flags |= {"tilt_consider_fresh"}
     assert {k for k, v in kinds.items() if v == "i"} == counts
     assert {k for k, v in kinds.items() if v == "b"} == flags
     for st in saved_states:

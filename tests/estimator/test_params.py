@@ -30,7 +30,7 @@ NAMES = [f.name for f in fields(FilterParams)]
 SWITCHES = {"motion_adapt", "estimate_acc_bias", "gyro_scale_noise"}
 # parameters declared after the fixture's state was saved
 ADDED = {"relevel_inflate_time_s", "rest_gate", "estimate_gyro_misalignment"}
-ADDED |= {"gyro_misalignment_std_rad"}
+ADDED |= {"gyro_misalignment_std_rad", "tilt_consider_time_s"}
 
 
 def test_public_and_the_old_private_path_is_the_same_class():
