@@ -30,8 +30,9 @@ def smooth(
     gyro bias, velocity, position, and the accelerometer bias if enabled); then a compiled
     Rauch-Tung-Striebel backward pass over those blocks smooths the whole error state, so the bias
     and the motion states carry future information back to the attitude. The correction is
-    interpolated between block ends. Extra memory: one record of 86 doubles per block of
-    `update_period_s` (0.06 s): about 58 bytes per sample at 200 Hz, 115 at 100 Hz.
+    interpolated between block ends. Extra memory: one record of 95 doubles per block of
+    `update_period_s` (0.06 s): about 63 bytes per sample at 200 Hz, 127 at 100 Hz (134 doubles
+    with estimate_gyro_misalignment on).
 
     Args:
         t: (N,) s, as `OrientationFilter.update`.
@@ -46,6 +47,10 @@ def smooth(
     """
     t, gyr, acc, mag = check_inputs(t, gyr, acc, mag)
     n = t.shape[0]
+    # The gyro misalignment is a consider state wherever the forward pass holds it (in motion),
+    # and the RTS pass over consider states misweights the heading (BROAD offline 9D 1.41° →
+    # 1.84° with it on at 0.5°): the smoother leaves it off unless asked.
+    params.setdefault("estimate_gyro_misalignment", False)
     fwd = OrientationFilter(hard_iron=False, **params)
     if checked_calibration(calibration) is not None:
         gyr, acc, mag = calibrated(calibration, fwd.params, gyr, acc, mag)
