@@ -197,6 +197,7 @@ def replay_many(
             # one process a core already keeps every core busy: threads in each would only
             # take turns with the other processes (and cost a hand-over per chunk)
             threads = jobs < (os.cpu_count() or 1)
+            _warm_before_fork(options)
             with ProcessPoolExecutor(max_workers=jobs) as pool:
                 futures = [pool.submit(_task, *a, threads) for a in args]
                 for fut in as_completed(futures):
@@ -204,6 +205,25 @@ def replay_many(
                     results[r["log"]] = r
                     bar.advance(task)
     return [results[p] for p in paths]
+
+
+def _warm_before_fork(options: ReplayOptions) -> None:
+    """Load the compiled kernels every log's replay uses (the filter's, the checks' rotations,
+    the CSV formatter's) here, once, when the workers are forked from this process: each worker
+    then starts with them instead of spending ~0.4 s of its core on numba's first use."""
+    import multiprocessing
+
+    if multiprocessing.get_context().get_start_method() != "fork":  # the pool's context
+        return  # spawned workers import afresh: nothing loaded here would reach them
+    import numpy as np
+
+    from estimator import rotation
+    from replay import runner
+    from replay.formats import numtext
+
+    runner.warm_up(dict(options.filter_params))
+    rotation.to_matrix(rotation.exp(np.zeros((1, 3))))
+    numtext.rows([np.zeros(1)])
 
 
 def _unique_stems(paths: list[str]) -> dict[str, str]:

@@ -25,11 +25,11 @@ _END = object()
 class Prefetch:
     """Iterate `source` in a thread, `depth` items ahead of the consumer."""
 
-    def __init__(self, source: Iterable, depth: int = 2) -> None:
+    def __init__(self, source: Iterable, depth: int = 2, name: str = "replay-reader") -> None:
         self._queue: queue.Queue = queue.Queue(maxsize=depth)
         self._stop = threading.Event()
         self._source = source
-        self._thread = threading.Thread(target=self._run, name="replay-reader", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
     def _run(self) -> None:

@@ -252,7 +252,7 @@ def replay_log(
         TextColumn("{task.completed:,} samples"),
         TimeElapsedColumn(),
     )
-    reader = writer = None
+    parser = reader = writer = None
     try:
         with (
             Progress(
@@ -265,11 +265,16 @@ def replay_log(
         ):
             warnings.simplefilter("always")  # a reader's warning (a cut-off file) becomes a note
             writer = formats.open_writer(output, **(mcap_options or {})) if output else None
-            checked = _checked(chunks, path)
             if threads and not offline:
-                # Read and check ahead, write behind, each in its own thread (replay.pipeline).
-                reader = checked = pipeline.Prefetch(checked)
+                # Parse ahead, check ahead, write behind, each in its own thread
+                # (replay.pipeline). The parse (pyarrow, zstd, sqlite: mostly without the GIL)
+                # needs no compiled kernel, so it runs while this thread loads the filter's.
+                parser = pipeline.Prefetch(chunks, name="replay-parser")
+                reader = checked = pipeline.Prefetch(_checked(parser, path))
                 writer = writer and pipeline.BackgroundWriter(writer)
+                warm_up(params)
+            else:
+                checked = _checked(chunks, path)
             task = bar.add_task("replay", total=None)
             for chunk, chunk_notes in checked:
                 notes += chunk_notes
@@ -315,8 +320,9 @@ def replay_log(
                 bar.update(task, completed=n)
     finally:
         try:
-            if reader is not None:
-                reader.close()
+            for stage in (reader, parser):  # the checks first: they read from the parser
+                if stage is not None:
+                    stage.close()
         finally:
             if writer is not None:
                 writer.close()
@@ -353,6 +359,13 @@ def replay_log(
         bias_at_bound=at_bound,
         relevels=relevels,
     )
+
+
+def warm_up(params: dict | None = None) -> None:
+    """Load the filter's compiled kernel now (numba's first use in a process, ~0.3 s of a short
+    log's replay): on a throwaway filter, one still sample, so the state of none other changes."""
+    gyr, acc = np.zeros((1, 3)), np.array([[0.0, 0.0, 9.81]])
+    OrientationFilter(**(params or {})).update(np.zeros(1), gyr, acc)
 
 
 def _on_terminal(progress: bool) -> bool:

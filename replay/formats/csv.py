@@ -669,7 +669,9 @@ def _blocks(path, header: list[str], header_line: int, kinds, samples: int):
                 got = f.readinto(memoryview(buf)[filled : filled + _BLOCK_BYTES])
                 eof = not got
                 if got:
-                    found = numtext.newlines(buf[filled : filled + got]) + filled
+                    # NumPy, not a compiled kernel: the parse needs no numba (whose first use in a
+                    # process costs ~0.3 s, overlapped with this parse by `runner.replay_log`)
+                    found = np.flatnonzero(buf[filled : filled + got] == 10) + filled
                     lines = np.concatenate([lines, found])
                     filled += got
             if not filled:

@@ -325,13 +325,14 @@ class McapWriter(RosMessages):
         compression: str = "zstd",
         level: int = 1,
         workers: int = 0,
+        durable: bool = True,
         **frames,
     ) -> None:
         super().__init__(**frames)  # frame_id, world, gyro_cov, acc_cov, tf, mounting
         self.path = os.fspath(path)
         self._writer = mcap_bulk.BulkWriter(
             self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
-            workers=workers,
+            workers=workers, durable=durable,
         )  # fmt: skip
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
@@ -397,7 +398,8 @@ class McapWriter(RosMessages):
                 self._put(BIAS, t_ns[keep], {"vector": np.asarray(gyro_bias)[keep]})
 
     def flush(self) -> None:
-        """End the chunk under way and push the file to the disk: all written so far is readable."""
+        """End the chunk under way and push the file to the OS (and the disk unless made with
+        `durable=False`): all written so far is readable."""
         self._writer.sync()
 
     def close(self) -> None:
@@ -437,8 +439,17 @@ class EstimatesMcapWriter:
         """`noise`: the `FilterParams` whose noise densities give the rate and acceleration
         covariances (`noise_covariances`, at the first chunk's rate), the defaults if None;
         `frame_id`, `world`, `tf`: as `McapWriter`'s."""
+        # Not `durable`: an estimates file is made again from its log, so it is not fsynced (an
+        # hour's ~0.9 GB took seconds to reach the disk); a crash of the replay still leaves it
+        # readable up to the last chunk, which is in the OS's hands. The daemon's recordings fsync.
         self._writer = McapWriter(
-            path, level=level, workers=workers, frame_id=frame_id, world=world, tf=tf
+            path,
+            level=level,
+            workers=workers,
+            frame_id=frame_id,
+            world=world,
+            tf=tf,
+            durable=False,
         )  # opened now: a place we cannot write is said before any work
         self._noise = noise
         self._noise_set = False

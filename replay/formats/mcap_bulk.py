@@ -95,7 +95,10 @@ class BulkWriter:
         compression: str = "zstd",
         level: int = 1,
         workers: int = 0,
+        durable: bool = True,
     ):
+        """`durable`: `sync` and `finish` fsync the file (a recording survives a power cut); else
+        they only hand the bytes to the OS, which a crash of this process does not lose."""
         if compression not in COMPRESSIONS:
             raise ValueError(
                 f"MCAP chunk compression must be one of {COMPRESSIONS}, got {compression!r}"
@@ -103,6 +106,7 @@ class BulkWriter:
         self._compression = compression
         self._level = level  # zstd's: 1 is its fast default, negative levels faster still
         self._workers = workers  # threads compressing chunks (0: in the caller's thread)
+        self._durable = durable
         self._inflight: collections.deque = collections.deque()
         self._file = open(path, "wb")  # closed in finish()
         self._data_crc = 0  # CRC-32 of the data section so far (the Data End record's)
@@ -332,11 +336,12 @@ class BulkWriter:
         return len(head) + len(chunk.data)
 
     def sync(self) -> None:
-        """Finish the pending chunk and push the file to the disk."""
+        """Finish the pending chunk and hand the file to the OS (and the disk, if `durable`)."""
         self.flush_chunk()
         self._drain()
         self._file.flush()
-        os.fsync(self._file.fileno())
+        if self._durable:
+            os.fsync(self._file.fileno())
 
     def abandon(self) -> None:
         """Close the file as it is, after a write error: chunks already written stay readable."""
@@ -399,7 +404,8 @@ class BulkWriter:
         )
         self._file.write(MAGIC)
         self._file.flush()
-        os.fsync(self._file.fileno())
+        if self._durable:
+            os.fsync(self._file.fileno())
         self._file.close()
 
 

@@ -380,18 +380,3 @@ def _rows_slow(floats, ints, order, prefix, starts, ends) -> bytes:
         cells += [repr(f[k]) if k >= 0 else str(n[-1 - k]) for k in order.tolist()]
         lines.append(",".join(cells) + "\n")
     return "".join(lines).encode()
-
-
-@njit(cache=True, nogil=True)
-def newlines(buf: np.ndarray) -> np.ndarray:
-    """Offsets of the newline bytes in the uint8 array `buf`."""
-    count = 0
-    for b in buf:
-        count += b == 10
-    out = np.empty(count, dtype=np.int64)
-    k = 0
-    for i in range(buf.shape[0]):
-        if buf[i] == 10:
-            out[k] = i
-            k += 1
-    return out

@@ -453,3 +453,51 @@ def test_the_plot_trace_keeps_copies_not_views_of_each_chunk():
                        (trace.truth, rec.quat)):  # fmt: skip
         assert not np.shares_memory(got, whole)
         np.testing.assert_array_equal(got, whole[::4])
+
+
+@pytest.mark.parametrize("fails", [False, True])
+def test_a_threaded_replay_leaves_no_thread_of_its_own_behind(tmp_path, monkeypatch, fails):
+    """The parser, checker and writer threads are stopped and joined, also when the replay fails
+    while they are still chunks ahead of it."""
+    import threading
+
+    rec, log = _csv_log(tmp_path, seconds=10)
+    seen = []
+
+    def dies_on_the_second_chunk(chunk):
+        seen.append(chunk)
+        if fails and len(seen) == 2:
+            raise RuntimeError("boom")
+        return chunk
+
+    monkeypatch.setattr(runner, "CHUNK", len(rec) // 10)
+    out = str(tmp_path / "out.csv")
+    if fails:
+        with pytest.raises(RuntimeError, match="boom"):
+            runner.replay_log(str(log), output=out, calibrate=dies_on_the_second_chunk)
+    else:
+        runner.replay_log(str(log), output=out, calibrate=dies_on_the_second_chunk)
+    assert [t.name for t in threading.enumerate() if t.name.startswith("replay-")] == []
+
+
+def test_replay_outputs_are_not_fsynced_but_recordings_are(tmp_path, monkeypatch):
+    """An estimates MCAP (made again from its log) is handed to the OS chunk by chunk, without
+    waiting for the disk; the daemon's `McapWriter` still fsyncs at every flush and at close."""
+    import os
+
+    from replay.formats.mcap import McapWriter
+
+    calls = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: calls.append(fd) or real(fd))
+    rec, log = _mcap_log(tmp_path, seconds=10)
+    calls.clear()
+    monkeypatch.setattr(runner, "CHUNK", 2500)
+    runner.replay_log(str(log), output=str(tmp_path / "out.mcap"), progress=False)
+    assert calls == []
+    assert len(formats.read(tmp_path / "out.mcap")) == len(rec)  # complete all the same
+    with McapWriter(tmp_path / "rec.mcap") as w:
+        w.write_raw(np.arange(3, dtype=np.int64), rec.gyr[:3], rec.acc[:3])
+        w.flush()
+        assert len(calls) == 1
+    assert len(calls) == 2
