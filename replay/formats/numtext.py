@@ -107,8 +107,9 @@ def _pairs(x, digits, end, count):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _digit_text(d, n, digits):
-    """The n (15 or 17) decimal digits of d into digits[:n], two at a time, without divisions."""
+def _digit_text(d, n, out, at):
+    """The n (15 or 17) decimal digits of d into out[at:at + n], two at a time, without
+    divisions (and without a slice: a view costs a reference count in the inner loop)."""
     hi = np.int64(np.float64(d) / 1e8)  # d // 10^8, give or take one: fixed below
     lo = d - hi * 100000000
     if lo < 0:
@@ -117,9 +118,9 @@ def _digit_text(d, n, digits):
     elif lo >= 100000000:
         hi += 1
         lo -= 100000000
-    _pairs(np.uint64(lo), digits, n, 8)
-    rest = _pairs(np.uint64(hi), digits, n - 8, n - 9)  # 6 or 8 digits, then the first
-    digits[0] = np.uint8(48 + rest)
+    _pairs(np.uint64(lo), out, at + n, 8)
+    rest = _pairs(np.uint64(hi), out, at + n - 8, n - 9)  # 6 or 8 digits, then the first
+    out[at] = np.uint8(48 + rest)
 
 
 @njit(cache=True, nogil=True)
@@ -179,8 +180,10 @@ def _decimal(x, bits, pow10):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _put_decimal(out, pos, kind, neg, d, e10, digits):
-    """Write what `_decimal` found at out[pos:]; the new position."""
+def _put_decimal(out, pos, kind, neg, d, e10):
+    """Write what `_decimal` found at out[pos:]; the new position. The digits are written where
+    they end up, the integer part (or the first digit) moved one place left to make room for
+    the point, then the trailing zeros dropped."""
     if kind == _NAN:
         out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110  # nan
         return pos + 3
@@ -194,60 +197,49 @@ def _put_decimal(out, pos, kind, neg, d, e10, digits):
         out[pos], out[pos + 1], out[pos + 2] = 48, 46, 48  # 0.0
         return pos + 3
     if kind == _WHOLE:
-        pos = _put_int(out, pos, d)
+        if d < 10:  # a flag or a small count: one digit
+            out[pos] = 48 + d
+            pos += 1
+        else:
+            pos = _put_int(out, pos, d)
         out[pos], out[pos + 1] = 46, 48
         return pos + 2
     n = kind
     if -4 <= e10 < 0:  # 0.000ddd: the digits go straight to their place
         out[pos], out[pos + 1], out[pos + 2], out[pos + 3], out[pos + 4] = 48, 46, 48, 48, 48
         pos += 1 - e10
-        _digit_text(d, n, out[pos : pos + n])
+        _digit_text(d, n, out, pos)
         pos += n
         while out[pos - 1] == 48:  # drop trailing zeros (the first digit is not one)
             pos -= 1
         return pos
-    _digit_text(d, n, digits)
-    while n > 1 and digits[n - 1] == 48:  # drop trailing zeros
-        n -= 1
-    if -4 <= e10 < 16:
-        if e10 >= 0:
-            for i in range(e10 + 1):
-                out[pos] = digits[i] if i < n else 48
-                pos += 1
-            out[pos] = 46
-            pos += 1
-            if n > e10 + 1:
-                for i in range(e10 + 1, n):
-                    out[pos] = digits[i]
-                    pos += 1
-            else:
-                out[pos] = 48
-                pos += 1
-        else:
-            out[pos], out[pos + 1] = 48, 46  # 0.
-            pos += 2
-            for _ in range(-e10 - 1):
-                out[pos] = 48
-                pos += 1
-            for i in range(n):
-                out[pos] = digits[i]
-                pos += 1
-        return pos
-    out[pos] = digits[0]
-    pos += 1
-    if n > 1:
-        out[pos] = 46
-        pos += 1
-        for i in range(1, n):
-            out[pos] = digits[i]
-            pos += 1
-    out[pos] = 101  # e
-    out[pos + 1] = 45 if e10 < 0 else 43
-    pos += 2
+    _digit_text(d, n, out, pos + 1)
+    end = pos + 1 + n
+    if 0 <= e10 < n - 1:  # ddd.ddd (n > e10 + 1: every digit of the integer part is there)
+        for i in range(e10 + 1):
+            out[pos + i] = out[pos + 1 + i]
+        dot = pos + e10 + 1
+        out[dot] = 46
+        while end - 1 > dot and out[end - 1] == 48:  # drop trailing zeros
+            end -= 1
+        if end - 1 == dot:  # no fraction left: d.0
+            out[end] = 48
+            end += 1
+        return end
+    # d.ddde-XX
+    out[pos] = out[pos + 1]
+    out[pos + 1] = 46
+    while end - 1 > pos + 1 and out[end - 1] == 48:  # drop trailing zeros
+        end -= 1
+    if end - 1 == pos + 1:  # one digit only: no point
+        end = pos + 1
+    out[end] = 101  # e
+    out[end + 1] = 45 if e10 < 0 else 43
+    pos = end + 2
     e = -e10 if e10 < 0 else e10
-    if e < 10:
-        out[pos] = 48
-        pos += 1
+    if e < 100:
+        out[pos], out[pos + 1] = 48 + e // 10, 48 + e % 10
+        return pos + 2
     return _put_int(out, pos, np.int64(e))
 
 
@@ -270,7 +262,6 @@ def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
                 return -1 - i
             kinds[i, j], negs[i, j], ds[i, j], es[i, j] = kind, neg, d, e10
     pos = 0
-    digits = np.empty(17, dtype=np.uint8)
     for i in range(n):
         first = True
         if starts.shape[0]:
@@ -284,7 +275,7 @@ def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
                 pos += 1
             first = False
             if k >= 0:
-                pos = _put_decimal(out, pos, kinds[i, k], negs[i, k], ds[i, k], es[i, k], digits)
+                pos = _put_decimal(out, pos, kinds[i, k], negs[i, k], ds[i, k], es[i, k])
             else:
                 pos = _put_int(out, pos, ints[i, -1 - k])
         out[pos] = 10

@@ -68,6 +68,26 @@ def test_round_values_are_short_like_repr():
     assert _cells(numtext.rows([values])) == [repr(float(v)) for v in values]
 
 
+# What the formatter wrote before it put the digits straight in place (its text, captured from
+# that version): one value per branch (0.0ddd, ddd.ddd, d.ddde-XX, whole, 15 or 17 digits).
+_WRITTEN_BEFORE = {
+    0.7071067811865476: "0.70710678118654757", -0.5: "-0.5", 0.012345678901234568:
+    "0.012345678901234568", -0.0012345: "-0.0012345", 0.00012345678901234567:
+    "0.00012345678901234567", 9.80665: "9.80665", 123.456: "123.456", 12345678901234.5:
+    "12345678901234.5", -3.0000000000000004: "-3.0000000000000004", 1.2345678901234567e-05:
+    "1.2345678901234568e-05", -9.999999999999999e-05: "-9.9999999999999991e-05", 3.5e-07:
+    "3.5e-07", 1e-20: "9.9999999999999995e-21", 2.0: "2.0", 7.0: "7.0", 12.0: "12.0", -0.0:
+    "-0.0", 0.30000000000000004: "0.30000000000000004", 1.5e-30: "1.4999999999999999e-30",
+}  # fmt: skip
+
+
+def test_the_text_is_the_same_as_before_and_reads_back():
+    values = np.array(list(_WRITTEN_BEFORE))
+    cells = _cells(numtext.rows([values]))
+    assert cells == list(_WRITTEN_BEFORE.values())
+    assert _same_bits(np.array([float(c) for c in cells]), values)
+
+
 def test_ints_bools_and_verbatim_prefixes_in_order():
     prefix = np.frombuffer(b"a,b\nc,d\n", np.uint8)
     text = numtext.rows(
