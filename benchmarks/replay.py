@@ -190,7 +190,12 @@ class _WithoutIndexes:
 
         self._saved = BulkWriter._message_indexes, BulkWriter._write
         BulkWriter._message_indexes = lambda w: w._pending_index.clear() or []
-        BulkWriter._write = lambda w, data: w._file.write(data)
+
+        def plain_write(w, data):  # the bytes and the offset, no CRC
+            w._file.write(data)
+            w._offset += memoryview(data).nbytes
+
+        BulkWriter._write = plain_write
         return self
 
     def __exit__(self, *exc):

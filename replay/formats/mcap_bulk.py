@@ -76,6 +76,29 @@ except ImportError:  # pragma: no cover - isal is a dependency; zlib is the same
     _crc32 = zlib.crc32
 
 
+@njit(cache=True, nogil=True)
+def _put_le(out, at, value, nbytes):
+    for b in range(nbytes):
+        out[at + b] = (value >> np.uint64(8 * b)) & np.uint64(0xFF)
+
+
+@njit(cache=True, nogil=True)
+def _message_heads(out, record, channel, first_sequence, log_time):
+    """The heads of `log_time.size` Message records laid `record` bytes apart in the uint8 array
+    `out`: opcode, record length, channel, sequence (from `first_sequence`, modulo 2^32), log
+    and publish time, little endian. One pass, where NumPy took one strided pass a field."""
+    length = np.uint64(record - 9)
+    for i in range(log_time.shape[0]):
+        p = i * record
+        out[p] = 5  # Opcode.MESSAGE
+        _put_le(out, p + 1, length, 8)
+        _put_le(out, p + 9, np.uint64(channel), 2)
+        _put_le(out, p + 11, np.uint64((first_sequence + i) & 0xFFFFFFFF), 4)
+        stamp = np.uint64(log_time[i])
+        _put_le(out, p + 15, stamp, 8)
+        _put_le(out, p + 23, stamp, 8)
+
+
 def _records(*items) -> bytes:
     builder = RecordBuilder()
     for item in items:
@@ -109,6 +132,7 @@ class BulkWriter:
         self._durable = durable
         self._inflight: collections.deque = collections.deque()
         self._file = open(path, "wb")  # closed in finish()
+        self._offset = 0  # bytes written so far (the file's tell(), which costs a system call)
         self._data_crc = 0  # CRC-32 of the data section so far (the Data End record's)
         self._write(MAGIC + _records(Header(profile=profile, library=library)))
         self._chunk_bytes = chunk_bytes
@@ -199,20 +223,11 @@ class BulkWriter:
     def _message_records(self, channel_id: int, log_time: np.ndarray, size: int) -> np.ndarray:
         """Message records with their heads filled, as flat uint8; the data is the caller's."""
         n = log_time.shape[0]
-        record = np.dtype(
-            [("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
-             ("log_time", "<u8"), ("publish_time", "<u8"), ("data", f"V{size}")]
-        )  # fmt: skip
-        out = np.empty(n, dtype=record)
-        out["op"] = int(Opcode.MESSAGE)
-        out["length"] = _MESSAGE_HEAD - 9 + size
-        out["channel"] = channel_id
+        out = np.empty(n * (_MESSAGE_HEAD + size), dtype=np.uint8)
         seq = self._sequence[channel_id]
-        out["sequence"] = np.arange(seq, seq + n, dtype=np.uint64) & 0xFFFFFFFF
+        _message_heads(out, _MESSAGE_HEAD + size, channel_id, seq, log_time)
         self._sequence[channel_id] = seq + n
-        out["log_time"] = log_time
-        out["publish_time"] = log_time
-        return out.view(np.uint8).reshape(-1)
+        return out
 
     def flush_chunk(self) -> None:
         """Make what is pending one compressed chunk (a reader can stop after any chunk). With
@@ -289,18 +304,18 @@ class BulkWriter:
             compression=compression, data=compressed, message_start_time=start,
             message_end_time=end, uncompressed_crc=crc, uncompressed_size=size,
         )  # fmt: skip
-        offset = self._file.tell()
+        offset = self._offset
         length = self._write_chunk(chunk)
         index_offsets = {}
         index_start = offset + length
         for channel_id, entries in index:
-            index_offsets[channel_id] = self._file.tell()
+            index_offsets[channel_id] = self._offset
             self._write_message_index(channel_id, entries)
         self._chunk_indexes.append(
             ChunkIndex(
                 message_start_time=start, message_end_time=end, chunk_start_offset=offset,
                 chunk_length=length, message_index_offsets=index_offsets,
-                message_index_length=self._file.tell() - index_start,
+                message_index_length=self._offset - index_start,
                 compression=compression, compressed_size=len(compressed),
                 uncompressed_size=size,
             )
@@ -321,6 +336,7 @@ class BulkWriter:
         """Write into the data section, keeping its CRC for the Data End record."""
         self._data_crc = crc32(data, self._data_crc)
         self._file.write(data)
+        self._offset += memoryview(data).nbytes
 
     def _write_chunk(self, chunk: Chunk) -> int:
         """The Chunk record, as `Chunk.write` lays it out, without copying the data; its length."""
@@ -359,8 +375,9 @@ class BulkWriter:
             return
         self.flush_chunk()
         self._drain()
-        self._file.write(_records(DataEnd(data_section_crc=self._data_crc)))
-        summary_start = self._file.tell()
+        data_end = _records(DataEnd(data_section_crc=self._data_crc))
+        self._file.write(data_end)
+        summary_start = self._offset + len(data_end)
         count = sum(self._counts.values())
         stats = Statistics(
             message_count=count, schema_count=len(self._schemas), channel_count=len(self._channels),

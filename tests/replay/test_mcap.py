@@ -288,3 +288,30 @@ def test_schema_text_is_rosbags_msgdef(typename):
     # the text must be rosbags' ROS 2 Humble definition, byte for byte
     expected, _ = STORE.generate_msgdef(typename, ros_version=2)
     assert mcap.msgdef(typename) == expected.encode()
+
+
+def test_message_records_are_the_mcap_librarys_bytes(tmp_path):
+    """A batch of Message records laid out in bulk is, record by record, what mcap's own
+    `Message.write` serialises (the sequence wrapping past 2^32 as a uint32 does)."""
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import Message
+
+    from replay.formats.mcap_bulk import BulkWriter
+
+    writer = BulkWriter(tmp_path / "x.mcap", "ros2", "test")
+    channel = writer.add_channel("/imu/data_raw", "cdr", 0)
+    writer._sequence[channel] = 2**32 - 2
+    rng = np.random.default_rng(3)
+    stamps = np.int64(1_700_000_000_123_456_789) + np.cumsum(rng.integers(1, 10**7, 5))
+    payloads = rng.integers(0, 256, (5, 13), dtype=np.uint8)
+    records = writer._message_records(channel, stamps, 13).reshape(5, -1)
+    records[:, -13:] = payloads
+    for i, stamp in enumerate(stamps.tolist()):
+        builder = RecordBuilder()
+        sequence = (2**32 - 2 + i) % 2**32
+        Message(
+            channel_id=channel, sequence=sequence, log_time=stamp, publish_time=stamp,
+            data=payloads[i].tobytes(),
+        ).write(builder)  # fmt: skip
+        assert records[i].tobytes() == builder.end()
+    writer.finish()
