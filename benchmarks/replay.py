@@ -8,7 +8,8 @@ The log is a 1 kHz synthetic recording (a minute of `slow-rotation`, repeated) o
 written once per format outside the timing. Then, per format, in one process: reading alone
 (`replay.formats.iter_read`, chunk by chunk), and `orient replay LOG -o OUT` end to end
 (`runner.replay_log`: read, check, estimate, write samples and estimates in the same format, bags as
-MCAP, score), against the filter alone on arrays in memory. Target: end to end <= 3x the filter.
+MCAP, score), against the filter alone on arrays in memory, and against the floor (below).
+Target (issue 16): end to end <= 1.5x the floor on the 60-minute log, for every format.
 For the breakdown, reading alone (`iter_read`, every chunk) and writing alone (those chunks and
 their estimates through `open_writer`) are timed too; replay overlaps them on threads.
 
@@ -51,6 +52,8 @@ from benchmarks.startup import compile_bytecode
 from estimator import OrientationFilter
 from replay import formats, runner, synthetic
 from replay.recording import Recording
+
+FLOOR_TARGET = 1.5  # replay / floor, on the 60-minute log (issue 16)
 
 
 def make_log(minutes: float, rate_hz: float) -> Recording:
@@ -412,12 +415,12 @@ def main() -> None:
                 with console.status("the MCAP writer with and without message indexes"):
                     cost = index_cost(src, out, max(3, args.repeat))
             assert count == replay.samples == n
-            ratio = replay_s / filter_s
-            style = "green" if ratio <= 3 else "red"
+            over_floor = replay_s / floor
+            style = "green" if over_floor <= FLOOR_TARGET else "red"
             table.add_row(
                 name, f"{read_s:.2f}", f"{write_s:.2f}", f"{replay_s:.2f}",
-                f"{n / replay_s / 1e6:.2f}", f"[{style}]{ratio:.1f}x[/{style}]",
-                f"{floor:.2f}", f"{floor / filter_s:.1f}x", f"{replay_s / floor:.1f}x",
+                f"{n / replay_s / 1e6:.2f}", f"{replay_s / filter_s:.1f}x",
+                f"{floor:.2f}", f"{floor / filter_s:.1f}x", f"[{style}]{over_floor:.1f}x[/{style}]",
             )  # fmt: skip
     console.print(table)
     if args.index_cost and "mcap" in args.formats.split(","):
@@ -426,7 +429,11 @@ def main() -> None:
                 f"MCAP {what}: {indexed_s:.2f} s with Message Index records and the data CRC, "
                 f"{plain_s:.2f} s without (as before): {indexed_s / plain_s:.3f}x"
             )
-    console.print(target := "target: total <= 3x the filter alone, for each format")
+    console.print(
+        target
+        := f"target (issue 16, on the 60-minute log): replay <= {FLOOR_TARGET:g}x the floor, "
+        "for each format (it replaced <= 3x the filter alone, which the floor itself exceeds)"
+    )
     console.print(
         f"floor: the libraries' own time for the steps no replay can skip (pyarrow's parse; zstd; "
         f"sqlite's fetch; writing the output's bytes) and the filter, spread over "

@@ -521,3 +521,22 @@ def test_replay_outputs_are_not_fsynced_but_recordings_are(tmp_path, monkeypatch
         w.flush()
         assert len(calls) == 1
     assert len(calls) == 2
+
+
+def test_an_estimates_csv_read_by_pyarrow_is_the_estimate_bit_for_bit(tmp_path, monkeypatch):
+    """pyarrow's own CSV reader (not ours) reads the estimate cells back to the filter's values,
+    every bit, and the copied input cells to the logged samples."""
+    import pyarrow.csv as pacsv
+
+    rec, log = _csv_log(tmp_path, seconds=15)
+    monkeypatch.setattr(runner, "CHUNK", 1000)
+    out = tmp_path / "out.csv"
+    runner.replay_log(str(log), output=str(out), progress=False)
+    table = pacsv.read_csv(out)
+    col = lambda *names: np.stack([table.column(c).to_numpy() for c in names], axis=1)  # noqa: E731
+    est = _sequential_estimate(read_csv(log))
+    assert _same_bits(col("q_w", "q_x", "q_y", "q_z"), est.quat)
+    assert _same_bits(col("bias_x", "bias_y", "bias_z"), est.gyro_bias)
+    assert _same_bits(col("std_x", "std_y", "std_z"), est.attitude_std)
+    assert _same_bits(col("rest")[:, 0], est.rest) and _same_bits(col("flags")[:, 0], est.flags)
+    assert _same_bits(col("gyr_x", "gyr_y", "gyr_z"), rec.gyr)
