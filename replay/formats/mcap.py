@@ -440,8 +440,8 @@ class EstimatesMcapWriter:
         covariances (`noise_covariances`, at the first chunk's rate), the defaults if None;
         `frame_id`, `world`, `tf`: as `McapWriter`'s."""
         # Not `durable`: an estimates file is made again from its log, so it is not fsynced (an
-        # hour's ~0.9 GB took seconds to reach the disk); a crash of the replay still leaves it
-        # readable up to the last chunk, which is in the OS's hands. The daemon's recordings fsync.
+        # fsync a chunk was ~13% of a 10-minute MCAP replay); a crash of the replay still leaves
+        # it readable up to the last chunk, which is in the OS's hands. Recordings fsync.
         self._writer = McapWriter(
             path,
             level=level,

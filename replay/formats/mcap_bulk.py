@@ -76,8 +76,9 @@ except ImportError:  # pragma: no cover - isal is a dependency; zlib is the same
     _crc32 = zlib.crc32
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _put_le(out, at, value, nbytes):
+    """`value` (uint64) as `nbytes` little-endian bytes at out[at:]."""
     for b in range(nbytes):
         out[at + b] = (value >> np.uint64(8 * b)) & np.uint64(0xFF)
 
