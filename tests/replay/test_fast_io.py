@@ -68,6 +68,26 @@ def test_round_values_are_short_like_repr():
     assert _cells(numtext.rows([values])) == [repr(float(v)) for v in values]
 
 
+# What the formatter wrote before it put the digits straight in place (its text, captured from
+# that version): one value per branch (0.0ddd, ddd.ddd, d.ddde-XX, whole, 15 or 17 digits).
+_WRITTEN_BEFORE = {
+    0.7071067811865476: "0.70710678118654757", -0.5: "-0.5", 0.012345678901234568:
+    "0.012345678901234568", -0.0012345: "-0.0012345", 0.00012345678901234567:
+    "0.00012345678901234567", 9.80665: "9.80665", 123.456: "123.456", 12345678901234.5:
+    "12345678901234.5", -3.0000000000000004: "-3.0000000000000004", 1.2345678901234567e-05:
+    "1.2345678901234568e-05", -9.999999999999999e-05: "-9.9999999999999991e-05", 3.5e-07:
+    "3.5e-07", 1e-20: "9.9999999999999995e-21", 2.0: "2.0", 7.0: "7.0", 12.0: "12.0", -0.0:
+    "-0.0", 0.30000000000000004: "0.30000000000000004", 1.5e-30: "1.4999999999999999e-30",
+}  # fmt: skip
+
+
+def test_the_text_is_the_same_as_before_and_reads_back():
+    values = np.array(list(_WRITTEN_BEFORE))
+    cells = _cells(numtext.rows([values]))
+    assert cells == list(_WRITTEN_BEFORE.values())
+    assert _same_bits(np.array([float(c) for c in cells]), values)
+
+
 def test_ints_bools_and_verbatim_prefixes_in_order():
     prefix = np.frombuffer(b"a,b\nc,d\n", np.uint8)
     text = numtext.rows(
@@ -453,3 +473,70 @@ def test_the_plot_trace_keeps_copies_not_views_of_each_chunk():
                        (trace.truth, rec.quat)):  # fmt: skip
         assert not np.shares_memory(got, whole)
         np.testing.assert_array_equal(got, whole[::4])
+
+
+@pytest.mark.parametrize("fails", [False, True])
+def test_a_threaded_replay_leaves_no_thread_of_its_own_behind(tmp_path, monkeypatch, fails):
+    """The parser, checker and writer threads are stopped and joined, also when the replay fails
+    while they are still chunks ahead of it."""
+    import threading
+
+    rec, log = _csv_log(tmp_path, seconds=10)
+    seen = []
+
+    def dies_on_the_second_chunk(chunk):
+        seen.append(chunk)
+        if fails and len(seen) == 2:
+            raise RuntimeError("boom")
+        return chunk
+
+    monkeypatch.setattr(runner, "CHUNK", len(rec) // 10)
+    out = str(tmp_path / "out.csv")
+    if fails:
+        with pytest.raises(RuntimeError, match="boom"):
+            runner.replay_log(str(log), output=out, calibrate=dies_on_the_second_chunk)
+    else:
+        runner.replay_log(str(log), output=out, calibrate=dies_on_the_second_chunk)
+    assert [t.name for t in threading.enumerate() if t.name.startswith("replay-")] == []
+
+
+def test_replay_outputs_are_not_fsynced_but_recordings_are(tmp_path, monkeypatch):
+    """An estimates MCAP (made again from its log) is handed to the OS chunk by chunk, without
+    waiting for the disk; the daemon's `McapWriter` still fsyncs at every flush and at close."""
+    import os
+
+    from replay.formats.mcap import McapWriter
+
+    calls = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: calls.append(fd) or real(fd))
+    rec, log = _mcap_log(tmp_path, seconds=10)
+    calls.clear()
+    monkeypatch.setattr(runner, "CHUNK", 2500)
+    runner.replay_log(str(log), output=str(tmp_path / "out.mcap"), progress=False)
+    assert calls == []
+    assert len(formats.read(tmp_path / "out.mcap")) == len(rec)  # complete all the same
+    with McapWriter(tmp_path / "rec.mcap") as w:
+        w.write_raw(np.arange(3, dtype=np.int64), rec.gyr[:3], rec.acc[:3])
+        w.flush()
+        assert len(calls) == 1
+    assert len(calls) == 2
+
+
+def test_an_estimates_csv_read_by_pyarrow_is_the_estimate_bit_for_bit(tmp_path, monkeypatch):
+    """pyarrow's own CSV reader (not ours) reads the estimate cells back to the filter's values,
+    every bit, and the copied input cells to the logged samples."""
+    import pyarrow.csv as pacsv
+
+    rec, log = _csv_log(tmp_path, seconds=15)
+    monkeypatch.setattr(runner, "CHUNK", 1000)
+    out = tmp_path / "out.csv"
+    runner.replay_log(str(log), output=str(out), progress=False)
+    table = pacsv.read_csv(out)
+    col = lambda *names: np.stack([table.column(c).to_numpy() for c in names], axis=1)  # noqa: E731
+    est = _sequential_estimate(read_csv(log))
+    assert _same_bits(col("q_w", "q_x", "q_y", "q_z"), est.quat)
+    assert _same_bits(col("bias_x", "bias_y", "bias_z"), est.gyro_bias)
+    assert _same_bits(col("std_x", "std_y", "std_z"), est.attitude_std)
+    assert _same_bits(col("rest")[:, 0], est.rest) and _same_bits(col("flags")[:, 0], est.flags)
+    assert _same_bits(col("gyr_x", "gyr_y", "gyr_z"), rec.gyr)
