@@ -124,16 +124,16 @@ def _update_1(st, x, h, y, r, tilt_ok, nx):
 
     h holds the measurement row in h[:NX]; h[NX:] is scratch for P h. If tilt_ok is False the gain
     on φx, φy is zeroed (heading-only correction); if tilt_ok is False or st.mis_held, the gain on
-    the gyro misalignment is zeroed (it is then a consider state: `_hold_misalignment`). With a
-    gain zeroed P is updated in Joseph form, which stays correct for any gain. Returns y²/S.
+    the gyro misalignment is zeroed (it is then a consider state: `_hold_misalignment`). Returns y²/S.
     """
+    # P h by P's rows (P is symmetric): one contiguous pass per nonzero entry of the sparse row
     for i in range(nx):
-        a = 0.0
-        for j in range(nx):
-            hj = h[j]
-            if hj != 0.0:
-                a += st.P[i, j] * hj
-        h[NX + i] = a
+        h[NX + i] = 0.0
+    for j in range(nx):
+        hj = h[j]
+        if hj != 0.0:
+            for i in range(nx):
+                h[NX + i] += st.P[j, i] * hj
     sv = r
     hx = 0.0
     for i in range(nx):
@@ -143,22 +143,22 @@ def _update_1(st, x, h, y, r, tilt_ok, nx):
         return 0.0
     innov = y - hx
     inv = 1.0 / sv
-    if tilt_ok and not st.mis_held:
-        for i in range(nx):
-            ki = h[NX + i] * inv
+    # Gains zeroed on a set Z of states (φx, φy and the misalignment if not tilt_ok; the
+    # misalignment while held):
+    # K = D Ph/S, D = diag(i ∉ Z). Joseph's P − K(Ph)ᵀ − (Ph)Kᵀ + K Kᵀ S, written out, is
+    # P_ij − Ph_i Ph_j / S unless both i and j are in Z, where P_ij stays: the optimal update
+    # everywhere but on Z × Z, exact for any such gain, and no dearer than the plain update.
+    held = st.mis_held or not tilt_ok
+    t0 = 0 if tilt_ok else 2
+    for i in range(nx):
+        ki = h[NX + i] * inv
+        if i < t0 or (held and X_M <= i < X_M + 3):
+            for j in range(nx):
+                if not (j < t0 or (held and X_M <= j < X_M + 3)):
+                    st.P[i, j] -= ki * h[NX + j]
+        else:
             for j in range(nx):
                 st.P[i, j] -= ki * h[NX + j]
-            x[i] += ki * innov
-    else:
-        # K = Ph/S with K[φx] = K[φy] = 0 (not tilt_ok) and K[δm] = 0;
-        # Joseph: P' = P − K(Ph)^T − (Ph)K^T + K K^T S
-        t0 = 0 if tilt_ok else 2
-        for i in range(nx):
-            ki = 0.0 if i < t0 or X_M <= i < X_M + 3 else h[NX + i] * inv
-            pi = h[NX + i]
-            for j in range(nx):
-                kj = 0.0 if j < t0 or X_M <= j < X_M + 3 else h[NX + j] * inv
-                st.P[i, j] += -ki * h[NX + j] - pi * kj + ki * kj * sv
             x[i] += ki * innov
     return innov * innov / sv
 
@@ -339,7 +339,7 @@ def _rows_transition(st, x, h, ra, rb, nx):
     """Apply Φ = I + G to the error mean x and covariance, where G is nonzero only in rows ra, rb.
 
     h[:NX] holds row ra of G and h[NX:2*NX] row rb; neither may have entries in columns ra, rb
-    (so the in-place update is exact).
+    (so the in-place update is exact); h[2*NX:4*NX] is scratch.
     """
     g0 = 0.0
     g1 = 0.0
@@ -348,7 +348,12 @@ def _rows_transition(st, x, h, ra, rb, nx):
         g1 += h[NX + j] * x[j]
     x[ra] += g0
     x[rb] += g1
-    # rows: M = Φ P  (the rows used on the right are not ra, rb, so in-place is safe)
+    # P' = Φ P Φᵀ through u = G P (rows ra, rb of the product, kept in h[2*NX:4*NX]): with P
+    # symmetric and G free of columns ra, rb, P'[ra, j] = P[ra, j] + u0_j for every other j
+    # (and its mirror), and the 2x2 block at (ra, rb) adds G P Gᵀ: one pass per nonzero of G
+    for j in range(nx):
+        h[2 * NX + j] = 0.0
+        h[3 * NX + j] = 0.0
     for k in range(nx):
         hk0 = h[k]
         hk1 = h[NX + k]
@@ -356,21 +361,30 @@ def _rows_transition(st, x, h, ra, rb, nx):
             continue
         for j in range(nx):
             pk = st.P[k, j]
-            st.P[ra, j] += hk0 * pk
-            st.P[rb, j] += hk1 * pk
-    # columns: P' = M Φ^T
-    for i in range(nx):
-        a0 = 0.0
-        a1 = 0.0
-        for k in range(nx):
-            hk0 = h[k]
-            hk1 = h[NX + k]
-            if hk0 != 0.0 or hk1 != 0.0:
-                mk = st.P[i, k]
-                a0 += hk0 * mk
-                a1 += hk1 * mk
-        st.P[i, ra] += a0
-        st.P[i, rb] += a1
+            h[2 * NX + j] += hk0 * pk
+            h[3 * NX + j] += hk1 * pk
+    s00 = 0.0
+    s01 = 0.0
+    s11 = 0.0
+    for k in range(nx):
+        s00 += h[k] * h[2 * NX + k]
+        s01 += h[NX + k] * h[2 * NX + k]
+        s11 += h[NX + k] * h[3 * NX + k]
+    paa = st.P[ra, ra] + 2.0 * h[2 * NX + ra] + s00
+    pab = st.P[ra, rb] + h[2 * NX + rb] + h[3 * NX + ra] + s01
+    pbb = st.P[rb, rb] + 2.0 * h[3 * NX + rb] + s11
+    for j in range(nx):
+        if j != ra and j != rb:
+            a = st.P[ra, j] + h[2 * NX + j]
+            b = st.P[rb, j] + h[3 * NX + j]
+            st.P[ra, j] = a
+            st.P[j, ra] = a
+            st.P[rb, j] = b
+            st.P[j, rb] = b
+    st.P[ra, ra] = paa
+    st.P[ra, rb] = pab
+    st.P[rb, ra] = pab
+    st.P[rb, rb] = pbb
 
 
 @kernel
@@ -399,7 +413,7 @@ def _horizontal_rows(blk, h, off, ax, ay, az, cv, iv, ca, ci, kba):
 @kernel
 def _prior_pair(st, blk, p, x, h, y0, y1, r, nx, factor):
     """The two horizontal components of a trajectory-prior pseudo-measurement 0 = h·x_true − w,
-    var(w) = r each: rows in h[:NX] and h[2*NX:3*NX] (h[NX:2*NX] is scratch).
+    var(w) = r each: rows in h[:NX] and h[2*NX:3*NX] (h[NX:2*NX] and h[3*NX:4*NX] are scratch).
 
     The variance is scaled by `factor` estimated from the innovations (covariance
     matching: the low-passed excess of e² over h P hᵀ, relative to r, floored at 1): a sensor that
@@ -408,26 +422,26 @@ def _prior_pair(st, blk, p, x, h, y0, y1, r, nx, factor):
     than the update dropped, so a long acceleration cannot run the kinematic states away.
     Returns (True if down-weighted, the updated factor).
     """
-    s00 = 0.0
-    s01 = 0.0
-    s11 = 0.0
+    # S = H P Hᵀ through P h0, P h1 (in the scratch h[NX:2*NX], h[3*NX:4*NX]), by P's rows
+    for j in range(nx):
+        h[NX + j] = 0.0
+        h[3 * NX + j] = 0.0
     for i in range(nx):
         hi0 = h[i]
         hi1 = h[2 * NX + i]
         if hi0 == 0.0 and hi1 == 0.0:
             continue
-        a0 = 0.0
-        a1 = 0.0
         for j in range(nx):
-            hj0 = h[j]
-            hj1 = h[2 * NX + j]
-            if hj0 != 0.0 or hj1 != 0.0:
-                pij = st.P[i, j]
-                a0 += pij * hj0
-                a1 += pij * hj1
-        s00 += hi0 * a0
-        s01 += hi0 * a1
-        s11 += hi1 * a1
+            pij = st.P[i, j]
+            h[NX + j] += pij * hi0
+            h[3 * NX + j] += pij * hi1
+    s00 = 0.0
+    s01 = 0.0
+    s11 = 0.0
+    for j in range(nx):
+        s00 += h[j] * h[NX + j]
+        s01 += h[j] * h[3 * NX + j]
+        s11 += h[2 * NX + j] * h[3 * NX + j]
     hx0 = 0.0
     hx1 = 0.0
     for j in range(nx):
