@@ -133,7 +133,7 @@ def test_a_state_saved_by_version_5_continues_as_that_version_did():
     """`state_v5.json`: saved by the previous release (flat vector, version 5) after 20 s of a
     synthetic recording; `state_v5.npz`: the next second's samples and what that release output
     for them. Restored here (migrated by offset once, then saved by name), it gives the same
-    outputs, bit for bit."""
+    outputs (the flags and rest bit for bit, the rest to rounding)."""
     old = json.loads((DATA / "state_v5.json").read_text())
     assert old["version"] == 5 and "vector" in old
     ref = np.load(DATA / "state_v5.npz")
@@ -142,8 +142,14 @@ def test_a_state_saved_by_version_5_continues_as_that_version_did():
     assert f.state["version"] == 6
     for filt in (f, g):
         out = filt.update(ref["t"], ref["gyr"], ref["acc"], ref["mag"])
-        for name in ("quat", "gyro_bias", "attitude_std", "attitude_cov_packed", "rest", "flags"):
+        for name in ("rest", "flags"):
             np.testing.assert_array_equal(getattr(out, name), ref[name], err_msg=name)
+        # to rounding: the covariance products have since been reordered (by P's rows), which
+        # moves the last bit; a wrongly migrated field moves the outputs by far more
+        for name in ("quat", "gyro_bias", "attitude_std", "attitude_cov_packed"):
+            np.testing.assert_allclose(
+                getattr(out, name), ref[name], rtol=1e-12, atol=0, err_msg=name
+            )
 
 
 def test_a_field_missing_from_a_saved_state_starts_from_zero():

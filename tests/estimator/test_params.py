@@ -187,13 +187,17 @@ def old_states():
 @pytest.mark.parametrize("case", ["defaults", "legacy_zero_off", "features_on"])
 def test_states_saved_before_the_switches_load_and_continue_exactly(old_states, case):
     """The fixture was written by the code before this change (tests/estimator/data): its states
-    load without a warning, and the next samples give what the old filter gave, to the bit."""
+    load without a warning, and the next samples give what the old filter gave, to rounding."""
     c = old_states["cases"][case]
     f = _quiet(lambda: OrientationFilter.from_state(c["state"]))
     nxt = old_states["next_samples"]
     est = f.update(*(np.array(nxt[k]) for k in ("t", "gyr", "acc", "mag")))
-    np.testing.assert_array_equal(est.quat, np.array(c["quat_after"]))
-    np.testing.assert_array_equal(est.attitude_std, np.array(c["attitude_std_after"]))
+    # to rounding: the covariance products were reordered since (by P's rows), which moves the
+    # last bit; a wrongly read switch moves them by far more
+    np.testing.assert_allclose(est.quat, np.array(c["quat_after"]), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(
+        est.attitude_std, np.array(c["attitude_std_after"]), rtol=1e-12, atol=0
+    )
     g = OrientationFilter.from_state(json.loads(json.dumps(f.state)))  # saved again, new spelling
     assert g.params == f.params and set(SWITCHES) <= set(f.state["params"])
 
