@@ -81,6 +81,7 @@ from ._layout import (
     P_RELEVEL_GATE,
     P_RELEVEL_INFLATE_T,
     P_RELEVEL_MIN_ANGLE,
+    P_RELEVEL_SPEED,
     P_RELEVEL_T,
     P_REST_ACC_TH,
     P_REST_BIAS_FLOOR,
@@ -838,6 +839,10 @@ def _tilt_consistency(st, blk, cache, p, T, steady, f0, f1, f2):
     var = 0.0
     ux = 0.0
     uy = 0.0
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    nw = 0.0
     if steady:
         r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
         w0 = r[0] * f0 + r[1] * f1 + r[2] * f2
@@ -859,8 +864,25 @@ def _tilt_consistency(st, blk, cache, p, T, steady, f0, f1, f2):
         st.relevel_disagree_s += T
     else:
         st.relevel_disagree_s = 0.0
+        for k in range(3):
+            st.relevel_dv[k] = 0.0
         return False
-    if not block_dis or st.relevel_disagree_s < p[P_RELEVEL_INFLATE_T]:
+    if not block_dis:
+        return False
+    # Read as motion (the estimate right), the disagreement is the world acceleration
+    # w − |w| e_z (its direction only: an accelerometer scale error is no motion). A steady
+    # block hardly turns, so it holds no centripetal part to speak of (under 2 °/s × 2 m/s =
+    # 0.07 m/s², 0.4°): only a linear acceleration explains it, and that changes the speed by
+    # its integral. The disagreement is evidence against the tilt only once that speed change is
+    # beyond what the carrier makes (relevel_speed_change_m_s): a quiet sensor off by θ gets
+    # there after relevel_speed_change_m_s / (2 g sin θ/2) s, a robot's speed ramp never.
+    st.relevel_dv[0] += w0 * T
+    st.relevel_dv[1] += w1 * T
+    st.relevel_dv[2] += (w2 - nw) * T
+    dv2 = st.relevel_dv[0] ** 2 + st.relevel_dv[1] ** 2 + st.relevel_dv[2] ** 2
+    if not dv2 > p[P_RELEVEL_SPEED] ** 2:
+        return False
+    if st.relevel_disagree_s < p[P_RELEVEL_INFLATE_T]:
         return False
     pu = ux * ux * st.P[0, 0] + 2.0 * ux * uy * st.P[0, 1] + uy * uy * st.P[1, 1]
     add = ang * ang - pu
@@ -957,6 +979,8 @@ def _level_onto(st, p, v0, v1, ang):
     st.velocity_prior_factor = 0.0
     st.position_prior_factor = 0.0
     st.relevel_disagree_s = 0.0
+    for k in range(3):
+        st.relevel_dv[k] = 0.0
     st.relevels += 1
 
 

@@ -426,6 +426,8 @@ def _migrated_values(value: Any, old_s_p: int) -> dict[str, np.ndarray]:
     for name, n in L.V5_LAYOUT:
         values[name] = vec[at : at + n].copy()
         at += n
+    for name in L.SAVED:  # a field added after version 5 starts at 0
+        values.setdefault(name, np.zeros(_width(name)))
     if migrated:
         _restart_caches(values)
     return values

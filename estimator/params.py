@@ -269,6 +269,19 @@ class FilterParams:
         "accelerometer held steady at |g|; the tilt variance about its axis is raised to the "
         "angle². inf: never.",
     )
+    relevel_speed_change_m_s: float = _param(
+        2.0,
+        "the largest speed change the sensor's carrier makes without turning",
+        "physics: walking pace, a small ground robot's top speed (the synthetic ground robot "
+        "drives at up to 1.5 m/s)",
+        lo_open=True,
+        inf_ok=True,
+        slot="P_RELEVEL_SPEED",
+        doc="A steady disagreement is also what a linear acceleration looks like; read as one, "
+        "integrated over the disagreement, it is a speed change. The tilt covariance is raised "
+        "only once that is beyond this figure (a quiet sensor off by θ: after this / (2 g sin "
+        "θ/2) s). Set it to the vehicle's top speed; inf: never raised.",
+    )
     relevel_time_s: float = _param(
         0.5,
         "how long the disagreement must last at rest before the tilt is reset",

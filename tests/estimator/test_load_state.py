@@ -86,7 +86,7 @@ def test_a_state_no_run_can_produce_is_refused_by_name(saved_states, name):
 def test_the_field_list_names_every_field_of_the_record_once():
     # the kernel's record and the saved form come from the one list: nothing unnamed, nothing
     # twice, and every saved field was in version 5's vector with the same width (so that an old
-    # vector migrates onto all of them)
+    # vector migrates onto them), but those added since, which an old vector leaves at 0
     kernel_names = [(f[0], f[1]) for f in L.FIELDS]
     assert len(set(kernel_names)) == len(kernel_names)
     assert sorted(kernel_names) == sorted(
@@ -95,8 +95,9 @@ def test_the_field_list_names_every_field_of_the_record_once():
     saved = [f[2] for f in L.FIELDS if f[2] is not None]
     assert len(set(saved)) == len(saved) == len(L.SAVED)
     widths = {name: int(np.prod(shape, dtype=int)) for name, (_, _, shape) in L.SAVED.items()}
-    assert widths == dict(L.V5_LAYOUT)
-    assert sum(widths.values()) == L.V5_LENGTH
+    since_v5 = {"relevel_disagree_dv": 3}
+    assert {k: w for k, w in widths.items() if k not in since_v5} == dict(L.V5_LAYOUT)
+    assert sum(widths.values()) == L.V5_LENGTH + sum(since_v5.values())
     assert {f[0] for f in L.FIELDS if f[2] is None} == {"work"}  # scratch is not saved
 
 

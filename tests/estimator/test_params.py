@@ -29,7 +29,7 @@ DEG = math.pi / 180.0
 NAMES = [f.name for f in fields(FilterParams)]
 SWITCHES = {"motion_adapt", "estimate_acc_bias", "gyro_scale_noise"}
 # parameters declared after the fixture's state was saved
-ADDED = {"relevel_inflate_time_s", "rest_gate"}
+ADDED = {"relevel_inflate_time_s", "relevel_speed_change_m_s", "rest_gate"}
 
 
 def test_public_and_the_old_private_path_is_the_same_class():

@@ -19,6 +19,8 @@ from replay.runner import print_summary, replay_log
 
 DEG = np.pi / 180.0
 FS = 200.0
+G0 = 9.80665  # m/s², standard gravity
+SPEED_CHANGE = 2.0  # m/s, relevel_speed_change_m_s's default (docs/filter.md)
 # EuRoC's ADIS16448 measured about 4.5 °/s on z (../shared/data/real/README.md)
 LARGE_BIAS = np.array([1.0, -2.0, 4.5]) * DEG
 
@@ -112,10 +114,13 @@ def test_a_quiet_sensor_is_relevelled_within_3_s(angle_deg):
         # below 90° the raised covariance lets the gravity update bring it back by itself
         n = est.releveled.sum()
         assert n == 1 if angle_deg > 90 else n <= 1
-        # once the disagreement is evident (a steady block, then relevel_inflate_time_s), an
-        # error of 10° never comes with a 1σ about its axis under 3°
+        # once the disagreement is evident, an error of 10° never comes with a 1σ about its axis
+        # under 3°. Evident: a steady block, then relevel_inflate_time_s, and a disagreement that
+        # no motion of the carrier explains: read as a linear acceleration, 2 g sin(θ/2), it
+        # has changed the speed by more than relevel_speed_change_m_s (20°: 0.59 s)
         sig = _sigma_about_error_axis(est, up_true)
-        late = t >= quiet_from + 0.4
+        accel = 2.0 * G0 * np.sin(np.deg2rad(angle_deg) / 2)
+        late = t >= quiet_from + max(0.4, SPEED_CHANGE / accel + 0.2)
         assert not np.any((err > 10) & (np.rad2deg(sig) < 3) & late)
     assert f.counts["relevels"] <= 1
 
@@ -139,6 +144,55 @@ def test_no_relevel_when_the_estimate_is_right(scenario):
     off = OrientationFilter(relevel_inflate_time_s=np.inf).update(rec.t, rec.gyr, rec.acc, rec.mag)
     np.testing.assert_array_equal(est.attitude_cov_packed, off.attitude_cov_packed)
     np.testing.assert_array_equal(est.quat, off.quat)
+
+
+def test_a_ground_robot_driving_keeps_its_tilt_and_never_raises_its_covariance():
+    """A wheeled robot's speed ramps (up to 1.5 m/s over 1-2 s, no rotation: steady blocks whose
+    specific force leans by up to ~10°) are a motion, not a tilt error: the consistency test never
+    raises the covariance, and the estimate stays on the exact truth. Before the speed-change
+    bound the raise tripped on the ramps and the gravity update then followed the acceleration
+    (this seed: causal RMSE 2.3°, 12.6° at worst; offline 1.5°, 7.5°)."""
+    rec = synthetic.generate("ground-hard-iron", seed=1, duration_s=40.0)
+    moving = rec.movement
+    off = {"relevel_inflate_time_s": np.inf}
+    runs = (
+        lambda **kw: OrientationFilter(**kw).update(rec.t, rec.gyr, rec.acc),
+        lambda **kw: smooth(rec.t, rec.gyr, rec.acc, **kw),
+    )
+    for run in runs:
+        est = run()
+        incl = _inclination_deg(est.quat, rec.quat)
+        assert np.sqrt(np.mean(incl[moving] ** 2)) < 1.3 and incl.max() < 5.0
+        np.testing.assert_array_equal(est.attitude_cov_packed, run(**off).attitude_cov_packed)
+
+
+def _level_push(accel_m_s2, duration_s):
+    """A level, still sensor pushed along body x at a constant `accel_m_s2` for `duration_s`
+    after 3 s, then still again for 3 s (no rotation): (t, gyr, acc, onset s)."""
+    rng = np.random.default_rng(3)
+    t = np.arange(int((6.0 + duration_s) * FS)) / FS
+    acc = np.tile([0.0, 0.0, G0], (t.size, 1))
+    acc[(t >= 3.0) & (t < 3.0 + duration_s), 0] = accel_m_s2
+    acc += rng.normal(0, 150e-6 * G0 * np.sqrt(FS), acc.shape)
+    gyr = rng.normal(0, 0.01 * DEG * np.sqrt(FS), acc.shape)
+    return t, gyr, acc, 3.0
+
+
+@pytest.mark.parametrize("duration_s", [1.5, 3.0])
+def test_the_covariance_is_raised_only_beyond_the_speed_change_a_motion_makes(duration_s):
+    """1 m/s² held for 1.5 s is a speed change of 1.5 m/s (below the bound: no raise); held for 3 s
+    the speed would change by 3 m/s, so the disagreement is taken for a tilt error about 2 s in.
+    (The reset, which reads a quiet disagreement as a tilt error after relevel_time_s whatever
+    the speed change, is off here: it would level onto the push 0.86 s in.)"""
+    t, gyr, acc, onset = _level_push(1.0, duration_s)
+    est = OrientationFilter(relevel_time_s=1e9).update(t, gyr, acc)
+    ref = OrientationFilter(relevel_time_s=1e9, relevel_inflate_time_s=np.inf).update(t, gyr, acc)
+    raised = np.any(est.attitude_cov_packed != ref.attitude_cov_packed, axis=1)
+    if duration_s * 1.0 < SPEED_CHANGE:
+        assert not raised.any()
+    else:
+        first = t[raised.argmax()] - onset
+        assert raised.any() and SPEED_CHANGE / 1.0 - 0.1 < first < SPEED_CHANGE / 1.0 + 0.3
 
 
 def test_state_of_version_4_migrates():
