@@ -817,7 +817,9 @@ def _tilt_consistency(st, blk, cache, p, T, steady, f0, f1, f2):
     that the low-pass's lag behind a turn could explain does not count); in a steady block, the
     block's mean specific force, which needs no settling. While either disagrees, relevel_disagree_s
     accrues (`_relevel` resets the tilt once it and the quiet have lasted relevel_time_s). Once
-    it has lasted relevel_inflate_time_s and a steady block disagrees, the tilt variance about
+    it has lasted relevel_inflate_time_s, and the steady blocks' disagreement read as a linear
+    acceleration has changed the speed by more than relevel_speed_change_m_s (st.relevel_dv, m/s:
+    before that, a motion explains it), and a steady block disagrees, the tilt variance about
     the horizontal axis of that block's disagreement is raised to the angle² (covariance matching
     on the one innovation), so that the reported 1σ covers the error as soon as it is evident;
     the caller restarts the velocity/position states (integrated with the wrong tilt). While the
