@@ -86,7 +86,7 @@ def test_a_state_no_run_can_produce_is_refused_by_name(saved_states, name):
 def test_the_field_list_names_every_field_of_the_record_once():
     # the kernel's record and the saved form come from the one list: nothing unnamed, nothing
     # twice, and every saved field was in version 5's vector with the same width (so that an old
-    # vector migrates onto all of them)
+    # vector migrates onto them), but those added since, which an old vector leaves at 0
     kernel_names = [(f[0], f[1]) for f in L.FIELDS]
     assert len(set(kernel_names)) == len(kernel_names)
     assert sorted(kernel_names) == sorted(
@@ -97,8 +97,9 @@ def test_the_field_list_names_every_field_of_the_record_once():
     widths = {name: int(np.prod(shape, dtype=int)) for name, (_, _, shape) in L.SAVED.items()}
     # since version 5: the gyro misalignment's fields, and its states in the covariance
     added = {"gyro_misalignment_rad": 3, "gyro_misalignment_held": 1, "block_int_rw": 9}
-    # and the tilt consider term's low-pass
+    # the tilt consider term's low-pass, and the re-level's speed-change sum
     added |= {"tilt_consider_rows": 6, "tilt_consider_fresh": 1, "tilt_consider_cov": 3}
+    added |= {"relevel_disagree_dv": 3}
     assert {k: widths.pop(k) for k in added} == added
     assert widths.pop("covariance") == L.NX * L.NX
     v5 = dict(L.V5_LAYOUT)
