@@ -23,6 +23,8 @@ _SOURCES = (
     "_kernel.py",
     "_backward_pass.py",
     "_rotation_kernels.py",
+    "hard_iron.py",
+    "_jit_cache.py",  # the options the kernels are built with
 )
 _STAMP = "orient-kernels.stamp"
 
@@ -61,9 +63,15 @@ def refresh() -> None:
         pass  # a read-only install: its cache was built with its own sources
 
 
+# numba's own options for its internal functions: no CPython wrapper, no C-callable wrapper
+_INTERNAL = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+
+
 @functools.cache
-def _dispatcher_class():
-    """numba's CPU dispatcher, with calls from other kernels typed by argument type, not value."""
+def _dispatcher_classes():
+    """numba's CPU dispatcher, with calls from other kernels typed by argument type, not value;
+    and the same for a kernel built without a Python entry point, where a call from Python
+    raises instead of jumping into code that has none (a crash)."""
     from numba.core import types
     from numba.core.registry import CPUDispatcher
 
@@ -77,18 +85,32 @@ def _dispatcher_class():
             kws = {k: types.unliteral(v) for k, v in kws.items()}
             return super().get_call_template(args, kws)
 
-    return OneTypePerArgument
+    class InternalKernel(OneTypePerArgument):
+        def __call__(self, *args, **kws):
+            raise TypeError(
+                f"{self.py_func.__qualname__} is called only from other kernels "
+                "(built without a Python entry point); `@kernel(python=True)` gives it one"
+            )
+
+    return OneTypePerArgument, InternalKernel
 
 
-def kernel(fn=None, **options):
+def kernel(fn=None, *, python=None, **options):
     """`numba.njit(cache=True, **options)`, compiled once per argument types, not values.
 
-    Use as `@kernel` or `@kernel(inline="always")`."""
+    Use as `@kernel` or `@kernel(inline="always")`. A kernel named `_private` is called only from
+    other kernels, so it is built without the two entry points numba adds for calls from Python
+    and C (each compiled, optimised and cached with it: ~1.7 of a first start's ~18 CPU-s over the
+    filter's ~40 kernels); `python=True` keeps them for a private kernel Python calls, and a call
+    from Python to one without them raises TypeError."""
     from numba import njit
 
     def wrap(f):
-        d = njit(cache=True, **options)(f)
-        d.__class__ = _dispatcher_class()  # the same dispatcher and cache; only call typing differs
+        from_python = not f.__name__.startswith("_") if python is None else python
+        opts = options if from_python else {**options, **_INTERNAL}
+        d = njit(cache=True, **opts)(f)
+        # the same dispatcher and cache; only call typing (and, internal, calls from Python) differ
+        d.__class__ = _dispatcher_classes()[not from_python]
         return d
 
     return wrap if fn is None else wrap(fn)

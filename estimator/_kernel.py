@@ -1090,13 +1090,9 @@ def run(p, f, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
             if a_ok:
                 q0, q1, q2, q3 = _start(st, blk, p, t[i], fx, fy, fz, m_ok, mx, my, mz, i, rec_n)
                 r = qrotmat(q0, q1, q2, q3)
-                if want_rec:
-                    _rec_start(st, p, rec, rec_n, i)
-                _output(out_q, out_b, out_std, out_cov, i, st, q0, q1, q2, q3, lead, cv, ch)
-            else:
-                _output_none(out_q, out_b, out_std, out_cov, i, st)
-            out_rest[i] = False
-            out_flags[i] = flags
+            _before_start(
+                st, p, out, i, q0, q1, q2, q3, a_ok, flags, rec, rec_n, want_rec, lead, cv, ch
+            )
             continue
         if has_mag and m_ok and not st.heading_from_mag:
             q0, q1, q2, q3 = _heading_start(st, p, q0, q1, q2, q3, mx, my, mz, i, rec_n)
@@ -1130,6 +1126,22 @@ def run(p, f, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
         out_rest[i] = st.at_rest
         out_flags[i] = flags
     _store_q(st, q0, q1, q2, q3)
+
+
+@kernel
+def _before_start(st, p, out, i, q0, q1, q2, q3, a_ok, flags, rec, rec_n, want_rec, lead, cv, ch):
+    """Sample i's outputs until the filter has started (a_ok: at this sample, q0..q3 from
+    `_start`); a separate kernel, since it runs only for the first samples: compiled beside
+    `run`, not with it."""
+    out_q, out_b, out_std, out_cov, out_rest, out_flags = out
+    if a_ok:
+        if want_rec:
+            _rec_start(st, p, rec, rec_n, i)
+        _output(out_q, out_b, out_std, out_cov, i, st, q0, q1, q2, q3, lead, cv, ch)
+    else:
+        _output_none(out_q, out_b, out_std, out_cov, i, st)
+    out_rest[i] = False
+    out_flags[i] = flags
 
 
 @kernel(inline="always")
@@ -1393,7 +1405,7 @@ def _accumulate_mag(blk, r, mx, my, mz):
     blk.mag_count += 1
 
 
-@kernel
+@kernel(inline="always")  # a separate kernel would optimise and build _block_update's again
 def _end_block(st, blk, cache, p, f, q0, q1, q2, q3, rec, rec_n, want_rec, i):
     """The block's time reached update_period_s: its covariance work and corrections
     (`_block_update`) on the state's q. Returns the corrected q."""

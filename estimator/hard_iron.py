@@ -480,7 +480,7 @@ def _close_block(s, p):
     return 0
 
 
-@kernel
+@kernel(python=True)
 def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     n = t.shape[0]
     r = np.empty((3, 3))

@@ -364,9 +364,11 @@ class Daemon:
             self.display == "auto" and (tty or self.cfg.sensor.type == "simulated")
         )
         done: list[BaseException | None] = []
+        helpers: list = []
 
         def work() -> None:
             try:
+                _compile_in_lanes(self.cfg.sensor, helpers)
                 _warm_up(self.cfg.filter, self.cfg.sensor)
                 done.append(None)
             except BaseException as exc:  # re-raised in the main thread
@@ -374,18 +376,15 @@ class Daemon:
 
         t0 = time.monotonic()
         worker = threading.Thread(target=work, name="orient-kernels", daemon=True)
-        helper = None
         with _CompileCounter() as compiled:
             worker.start()
             worker.join(0.3)  # a warm cache loads in about this: no progress line then
             next_line = time.monotonic()
             while worker.is_alive() and not self._stop:
-                if helper is None and compiled.started:  # a first start: compiling, not loading
-                    helper = _compile_beside(self.cfg.sensor) or False
                 if show and time.monotonic() >= next_line:
                     line = (
                         f"orient daemon: compiling the estimator's kernels (first start only: "
-                        f"~20-60 s on 2 cores; later starts load them in ~1 s)  "
+                        f"~15 s on 2 free cores; later starts load them in ~1 s)  "
                         f"{compiled.count} functions, {time.monotonic() - t0:.0f} s"
                     )
                     _write_progress(line, tty)
@@ -399,8 +398,9 @@ class Daemon:
                 tty,
                 end=True,
             )
-        if helper and helper.poll() is None:
-            helper.kill()  # stopped, or slower than this process: its kernels are not needed
+        for helper in helpers:
+            if helper.poll() is None:
+                helper.kill()  # stopped, or slower than this process: its kernels are not needed
             helper.wait()
         if self._stop:
             return False  # the compiling thread is a daemon thread: it ends with the process
@@ -763,27 +763,41 @@ def warm_simulated(scenario: str, seed: int) -> None:
     rotation.conjugate(rotation.from_matrix(np.eye(3)))  # the mounting
 
 
-def _compile_beside(sensor):
-    """On a first start with a simulated sensor: a second process that compiles the rotation
-    kernels (`warm_simulated`, ~2 CPU-s, 7 functions) into numba's cache on the other core,
-    while this one compiles the filter's (~18 CPU-s, one function, not split from here); this
-    process then loads them from the cache instead of compiling them after the filter's. None
-    for a real sensor, or if the process cannot be started (this one then compiles them)."""
+def _compile_in_lanes(sensor, helpers: list) -> None:
+    """On a first start (the filter's kernel not in numba's cache): compile its callees in two
+    processes at once (`estimator._lanes`): a second one (appended to `helpers`) compiles lane
+    "beside", then, for a simulated sensor, the rotation kernels (`warm_simulated`); this one
+    compiles lane "main", then waits for the other's lane before `_warm_up` compiles `run`,
+    which loads both lanes from the cache. Nothing on a later start. If the second process
+    cannot start or fails, `run` compiles what is missing itself (one lane, as before)."""
     import subprocess
 
-    if sensor.type != "simulated":
-        return None
+    from estimator import _lanes
+
+    if _lanes.run_is_cached():
+        return
     code = (
         "import sys; from service.fast_start import blas_without_scipy_linalg as b; b(); "
-        "from service.daemon import warm_simulated as w; w(sys.argv[1], int(sys.argv[2]))"
+        "from estimator._lanes import compile_lane; compile_lane('beside'); "
+        "print('lane done', flush=True); "
+        "from service.daemon import warm_simulated as w; "
+        "sys.argv[1] and w(sys.argv[1], int(sys.argv[2]))"
     )
+    simulated = sensor is not None and sensor.type == "simulated"
+    args = [sensor.scenario, str(sensor.seed)] if simulated else ["", "0"]
     try:
-        return subprocess.Popen(
-            [sys.executable, "-c", code, sensor.scenario, str(sensor.seed)],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        helper = subprocess.Popen(
+            [sys.executable, "-c", code, *args],
+            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+            text=True,
         )  # fmt: skip
     except OSError:
-        return None
+        helper = None
+    else:
+        helpers.append(helper)
+    _lanes.compile_lane("main")
+    if helper is not None:
+        helper.stdout.readline()  # its lane is in the cache ('' if it ended without: no matter)
 
 
 class _CompileCounter:

@@ -5,6 +5,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 ESTIMATOR = Path(__file__).resolve().parents[2] / "estimator"
 
 
@@ -37,3 +40,13 @@ def test_editing_scalar_helpers_recompiles_the_kernels(tmp_path):
     assert wrong != text
     scalar.write_text(wrong)  # only the inlined helper changes, not _rotation_kernels.py
     assert run(tmp_path) == "[ 0.  0.  0. -1.]"
+
+
+def test_a_kernel_built_for_other_kernels_refuses_a_call_from_python():
+    # built without a Python entry point: a call from Python must raise, not jump into nothing
+    from estimator import _kernel
+    from estimator._layout import FILTER_DTYPE
+
+    f = np.zeros(1, FILTER_DTYPE)
+    with pytest.raises(TypeError, match="called only from other kernels"):
+        _kernel._reset_block(f[0]["block"])

@@ -1,5 +1,6 @@
-"""`orient replay`'s start-up cuts: numba finds SciPy's BLAS without `scipy.linalg`, and the
-process ends without the interpreter's teardown, with its outputs whole."""
+"""Start-up cuts: numba finds SciPy's BLAS without `scipy.linalg`, `orient replay` ends without
+the interpreter's teardown, with its outputs whole, and a first daemon start compiles the
+kernels in two processes at once."""
 
 import json
 import os
@@ -68,18 +69,48 @@ def test_the_installed_command_writes_its_output_whole_and_prints_its_summary(tm
     np.testing.assert_array_equal(back.gyr, rec.gyr)
 
 
-def test_the_daemons_compile_helper_runs_for_a_simulated_sensor_only(tmp_path):
-    # the helper a first start runs beside its own compile: it must start and finish cleanly
-    # (here the kernels are in the cache: it loads them), and there is none for a real sensor
-    from service.config import SensorConfig
-    from service.daemon import _compile_beside
+_LANES_PROBE = """
+import json, sys
+from numba.core import event
+from estimator import _lanes
+from service.config import DaemonConfig, SensorConfig
+from service.daemon import _compile_in_lanes, _warm_up
 
-    cwd = os.getcwd()
-    os.chdir(ROOT)  # as the daemon's process, which has the package on its path
-    try:
-        helper = _compile_beside(SensorConfig(type="simulated", scenario="slow-rotation"))
-    finally:
-        os.chdir(cwd)
-    assert helper is not None
-    assert helper.wait(timeout=300) == 0
-    assert _compile_beside(SensorConfig(type="i2c")) is None
+compiled = []
+class Listener(event.Listener):
+    def on_start(self, ev):
+        compiled.append(ev.data["dispatcher"].py_func.__name__)
+    def on_end(self, ev):
+        pass
+event.register("numba:compile", Listener())
+sensor = SensorConfig(type="simulated", scenario="slow-rotation")
+before = _lanes.run_is_cached()
+helpers = []
+_compile_in_lanes(sensor, helpers)
+lanes = list(compiled)
+_warm_up(DaemonConfig().filter, sensor)
+after = _lanes.run_is_cached()
+codes = [h.wait(timeout=300) for h in helpers]
+again = []
+_compile_in_lanes(sensor, again)  # a later start: nothing to do
+print(json.dumps([before, after, codes, lanes, compiled[len(lanes):], len(again)]))
+"""
+
+
+def test_a_first_start_compiles_the_kernels_in_two_processes_and_a_later_start_in_none(tmp_path):
+    # from an empty cache: the second process compiles lane "beside" (and the rotation kernels),
+    # this one lane "main"; `run` then compiles with every lane kernel loaded from the cache
+    # (each signature as `run` calls it: none compiled again), and once cached nothing is spawned
+    from estimator._lanes import LANES
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": ROOT}
+    proc = subprocess.run(
+        [sys.executable, "-c", _LANES_PROBE],
+        capture_output=True, text=True, timeout=600, cwd=ROOT, env=env, check=True,
+    )  # fmt: skip
+    before, after, codes, lanes, then, again = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert (before, after, codes, again) == (False, True, [0], 0)
+    assert set(LANES["main"]) <= set(lanes)
+    assert not set(LANES["beside"]) & set(lanes)  # the other process compiled those
+    assert "run" in then
+    assert not (set(LANES["main"]) | set(LANES["beside"])) & set(then), then

@@ -1,0 +1,134 @@
+"""A first start's kernel compile, split into two lanes that two processes run at the same time.
+
+Compiling `_kernel.run` from an empty cache is ~15 CPU-s of numba's own work (typing, lowering to
+LLVM, optimising), spread over ~40 kernels it calls: numba compiles each kernel `run` calls, with
+what that one calls, while it types `run`, one after the other on one core. numba caches each
+kernel in its own file and loads a callee from there when another process has compiled it first,
+so the callees can be compiled in two processes at once: `compile_lane("beside")` in a second
+process, `compile_lane("main")` in this one; then `run` (and `_block_update`, which needs both
+lanes) compiles here and loads the rest from the cache.
+
+Each lane kernel is compiled for the argument types `run` calls it with, built from its
+parameters' names (`_ARG_TYPES`; any other name is a float64). Best effort: a kernel whose
+signature changed is compiled again when `run` is typed, never wrongly (numba types each call by
+its own arguments), and `tests/estimator/test_lanes.py` says which lane entry no longer matches.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+# Roughly equal halves of the work (CPU-s on this machine, each with what it calls): the second
+# process also imports numba and the estimator (~1 s) before it starts, so "main" holds a little more.
+LANES = {
+    "beside": (
+        "_gravity_update",  # 1.5 (with _prior_pair, _update_1, _horizontal_rows, _rows_to_front)
+        "_advance_kinematics",  # 0.6 (_rows_transition)
+        "_mag_update",  # 0.6
+        "_propagate",  # 0.6 (process_noise)
+        "_rest_update",  # 0.4
+        "_steady_gravity",  # 0.3
+    ),
+    "main": (
+        "_tilt_consistency",  # 0.8 (_lp_vertical)
+        "_before_start",  # 0.6 (_rec_start's nx_used, _store_packed)
+        "_gap",  # 0.7 (_store_std, _restart_horizontal)
+        "_start",  # 0.6 (_init_covariance, _heading_from_mag, _reset_block)
+        "_inject",  # 0.6
+        "_relevel",  # 0.5 (_level_onto)
+        "_heading_start",  # 0.3
+        "_rec_end",  # 0.2
+        "_condition_covariance",  # 0.2
+        "_rec_begin",  # 0.1
+        "_hold_attitude",  # 0.1
+        "rest_params",
+        "tilt_consider_var",
+        "heading_consider_var",
+    ),
+}
+
+
+def _arg_types() -> dict:
+    """numba types by parameter name, as `run` passes them (`f` is `_layout.FILTER_DTYPE`'s
+    1-element array: st, blk and cache are its records, x and h its work arrays)."""
+    import numpy as np
+    from numba import typeof, types
+
+    from ._layout import FILTER_DTYPE
+
+    rec = typeof(np.zeros(1, FILTER_DTYPE)).dtype
+    out = run_args_types()[7]
+    work = rec.typeof("work")
+    f8, i8, b1 = types.float64, types.int64, types.boolean
+    return {
+        "st": rec.typeof("state"),
+        "blk": rec.typeof("block"),
+        "cache": rec.typeof("cache"),
+        "x": work.typeof("x"),
+        "h": work.typeof("h"),
+        "p": typeof(np.zeros(1)),
+        "rec": typeof(np.zeros((1, 1))),
+        "rec_n": typeof(np.zeros(1, np.int64)),
+        "r": types.UniTuple(f8, 9),
+        "i": i8,
+        "nx": i8,
+        "want_rec": b1,
+        "out": out,
+        "flags": i8,
+        "a_ok": b1,
+        "m_ok": b1,
+        "steady": b1,
+    }
+
+
+def signature(name: str, arg_types: dict | None = None) -> tuple:
+    """The argument types `run` calls kernel `name` (in `_kernel`) with."""
+    from numba import types
+
+    from . import _kernel
+
+    arg_types = _arg_types() if arg_types is None else arg_types
+    params = inspect.signature(getattr(_kernel, name).py_func).parameters
+    return tuple(arg_types.get(a, types.float64) for a in params)
+
+
+def compile_lane(name: str) -> list[str]:
+    """Compile (or load from the cache) the kernels of lane `name`; the names that failed (a
+    signature that no longer holds: `run` compiles those itself)."""
+    from . import _kernel
+
+    arg_types = _arg_types()
+    failed = []
+    for kernel in LANES[name]:
+        try:
+            getattr(_kernel, kernel).compile(signature(kernel, arg_types))
+        except Exception:  # numba's typing errors have no common base worth naming here
+            failed.append(kernel)
+    return failed
+
+
+def run_args_types() -> tuple:
+    """The argument types `OrientationFilter` calls `_kernel.run` with."""
+    import numpy as np
+    from numba import typeof
+
+    from ._layout import FILTER_DTYPE
+
+    f8 = np.zeros(1)
+    m3 = np.zeros((1, 3))
+    out = (m3, m3, m3, np.zeros((1, 6)), np.zeros(1, bool), np.zeros(1, np.uint8))
+    args = (f8, np.zeros(1, FILTER_DTYPE), f8, m3, m3, m3, True, out, np.zeros((1, 1)))
+    return tuple(typeof(a) for a in (*args, np.zeros(3, np.int64), False))
+
+
+def run_is_cached() -> bool:
+    """Whether numba's cache holds `_kernel.run` (for `run_args_types`), without loading it.
+    False when it cannot tell."""
+    from ._kernel import run
+
+    try:
+        cache = run._cache
+        key = cache._index_key(run_args_types(), run.targetctx.codegen())
+        return cache._cache_file._load_index().get(key) is not None
+    except Exception:  # numba's private cache API moved: compile in one lane, as before
+        return False
