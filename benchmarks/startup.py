@@ -13,7 +13,9 @@
 - `--compile [TREE ...]`: CPU seconds of a cold compile of the estimator's kernel set (the causal
   filter 6D and 9D, then the smoother) in a fresh process with an empty NUMBA_CACHE_DIR, per
   checkout given (default: this one), run in turn; and the functions numba compiled, by their
-  own (exclusive) CPU time.
+  own (exclusive) CPU time. Then the causal filter's compile as a first daemon start splits it
+  (`estimator._lanes`): lane "beside", lane "main", then `run` with both cached, each measured
+  alone, and the CPU path to `run` compiled when the two lanes run at once on two free cores.
 - `orient listen -n 20` on that daemon: seconds to its first line and the latency column of its
   first and last lines (fresh samples only: a few ms).
 
@@ -164,11 +166,26 @@ print(json.dumps({"import_s": c1 - c0, "filter_s": c2 - c1, "smoother_s": c3 - c
 """
 
 
-def cold_compile(tree: str) -> dict:
-    """CPU seconds of compiling the kernel set of the checkout `tree` from an empty cache."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=tempfile.mkdtemp(), PYTHONPATH=tree)
+_LANE = r"""
+import json, sys, time
+import numpy as np
+c0 = time.process_time()
+from estimator import OrientationFilter, _lanes
+c1 = time.process_time()
+failed = _lanes.compile_lane(sys.argv[1]) if sys.argv[1] else []
+c2 = time.process_time()
+if sys.argv[2] == "run":
+    t = np.arange(200) * 0.005
+    OrientationFilter().update(t, np.zeros((200, 3)), np.tile([0.0, 0.0, 9.81], (200, 1)), None)
+c3 = time.process_time()
+print(json.dumps({"import_s": c1 - c0, "lane_s": c2 - c1, "run_s": c3 - c2, "failed": failed}))
+"""
+
+
+def _child(tree: str, code: str, cache: str, *args: str) -> dict:
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=tree)
     res = subprocess.run(
-        [sys.executable, "-W", "ignore", "-c", _COLD],
+        [sys.executable, "-W", "ignore", "-c", code, *args],
         env=env,
         cwd=tree,
         capture_output=True,
@@ -178,12 +195,45 @@ def cold_compile(tree: str) -> dict:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
+def cold_compile(tree: str) -> dict:
+    """CPU seconds of compiling the kernel set of the checkout `tree` from an empty cache; and,
+    where the checkout has `estimator._lanes`, the causal filter's compile as a first daemon
+    start splits it: each lane in its own process, then `run` with both lanes cached (one after
+    the other, so each is CPU time of its own, whatever the machine's load)."""
+    out = _child(tree, _COLD, tempfile.mkdtemp())
+    if os.path.isfile(os.path.join(tree, "estimator", "_lanes.py")):
+        cache = tempfile.mkdtemp()
+        beside = _child(tree, _LANE, cache, "beside", "")
+        main = _child(tree, _LANE, cache, "main", "run")
+        out["lanes"] = {
+            "import_s": main["import_s"],
+            "beside_s": beside["lane_s"],
+            "main_s": main["lane_s"],
+            "run_s": main["run_s"],
+            "failed": beside["failed"] + main["failed"],
+        }
+    return out
+
+
 def print_cold(trees: list[str]) -> dict:
     out = {tree: cold_compile(tree) for tree in trees}
     print(f"\n{'cold compile, CPU s':40s} {'filter':>7s} {'smoother':>9s} {'functions':>10s}")
     for tree, v in out.items():
         print(f"{tree[-40:]:40s} {v['filter_s']:7.1f} {v['smoother_s']:9.1f} {v['functions']:10d}")
         print("    largest: " + ", ".join(f"{n} {t:.1f}" for n, t in v["top"]))
+    lanes = {tree: v["lanes"] for tree, v in out.items() if "lanes" in v}
+    if lanes:
+        print(
+            f"\n{'the causal filter in two lanes, CPU s':40s} {'import':>7s} {'beside':>7s} "
+            f"{'main':>7s} {'then run':>9s} {'path':>6s}"
+        )
+    for tree, v in lanes.items():
+        # the path to `run` compiled: the slower lane (the other process imports too), then run
+        path = v["import_s"] + max(v["main_s"], v["beside_s"] + v["import_s"]) + v["run_s"]
+        print(
+            f"{tree[-40:]:40s} {v['import_s']:7.1f} {v['beside_s']:7.1f} {v['main_s']:7.1f} "
+            f"{v['run_s']:9.1f} {path:6.1f}" + (f"  (failed: {v['failed']})" if v["failed"] else "")
+        )
     return out
 
 

@@ -426,8 +426,9 @@ def _daemon_config(args):
 
 
 def _run_daemon(args) -> int:
-    from service.fast_start import blas_without_scipy_linalg
+    from service.fast_start import blas_without_scipy_linalg, numba_messages_plain
 
+    numba_messages_plain()
     blas_without_scipy_linalg()  # before the first kernel
     cfg = _daemon_config(args)
     from service import daemon

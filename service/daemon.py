@@ -777,7 +777,8 @@ def _compile_in_lanes(sensor, helpers: list) -> None:
     if _lanes.run_is_cached():
         return
     code = (
-        "import sys; from service.fast_start import blas_without_scipy_linalg as b; b(); "
+        "import sys; from service import fast_start as s; s.numba_messages_plain(); "
+        "s.blas_without_scipy_linalg(); "
         "from estimator._lanes import compile_lane; compile_lane('beside'); "
         "print('lane done', flush=True); "
         "from service.daemon import warm_simulated as w; "

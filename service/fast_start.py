@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.machinery
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -39,3 +40,13 @@ def blas_without_scipy_linalg() -> None:
         sys.modules[name] = module
     except Exception:  # another SciPy layout: numba imports scipy.linalg itself, as before
         sys.modules.pop(name, None)
+
+
+def numba_messages_plain() -> None:
+    """Have numba build its typing messages without terminal colours (before numba is imported).
+
+    While it types a call numba tries each candidate implementation in turn and formats a message
+    for every one that does not fit, whether or not it is ever shown; with colorama installed each
+    piece of a message sets up and tears down colorama's stream wrappers: ~46,000 times, ~0.4 CPU-s
+    of a first start's compile. A user's own setting wins."""
+    os.environ.setdefault("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING", "1")
