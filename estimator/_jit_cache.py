@@ -43,7 +43,12 @@ def _cache_dirs() -> list[Path]:
     dirs = [_HERE / "__pycache__"]
     root = os.environ.get("NUMBA_CACHE_DIR")
     if root:
-        dirs.append(Path(root) / str(_HERE).lstrip(os.sep))
+        try:  # numba names the folder after the sources' folder and a hash of its path
+            from numba.core.caching import _CacheLocator
+
+            dirs.append(Path(root) / _CacheLocator.get_suitable_cache_subpath(str(_HERE / "x.py")))
+        except (ImportError, AttributeError):  # older numba: the path itself
+            dirs.append(Path(root) / str(_HERE).lstrip(os.sep))
     return [d for d in dirs if d.is_dir()]
 
 

@@ -1,5 +1,6 @@
 """A change to a helper module the kernels inline is never hidden by numba's disk cache."""
 
+import os
 import shutil
 import subprocess
 import sys
@@ -11,11 +12,12 @@ import pytest
 ESTIMATOR = Path(__file__).resolve().parents[2] / "estimator"
 
 
-def run(root: Path) -> str:
+def run(root: Path, env: dict) -> str:
     code = "from estimator import rotation as r; print(r.multiply([0, 1, 0, 0], [0, 0, 1, 0]))"
     return subprocess.run(
         [sys.executable, "-c", code],
         cwd=root,
+        env=env,
         capture_output=True,
         text=True,
         check=True,
@@ -23,15 +25,21 @@ def run(root: Path) -> str:
     ).stdout.strip()
 
 
-def test_editing_scalar_helpers_recompiles_the_kernels(tmp_path):
+@pytest.mark.parametrize("where", ["beside the sources", "NUMBA_CACHE_DIR"])
+def test_editing_scalar_helpers_recompiles_the_kernels(tmp_path, where):
     shutil.copytree(ESTIMATOR, tmp_path / "estimator", ignore=shutil.ignore_patterns("__pycache__"))
-    assert run(tmp_path) == "[0. 0. 0. 1.]"  # x ⊗ y = z, and now cached on disk
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
+    if where == "NUMBA_CACHE_DIR":
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    assert run(tmp_path, env) == "[0. 0. 0. 1.]"  # x ⊗ y = z, and now cached on disk
     # Where Python writes no bytecode (PYTHONDONTWRITEBYTECODE), __pycache__ did not exist when the
     # first run checked the cache, so no stamp was written and the second run recompiles anyway.
     # Run once more so that the stamp is there and the next run would load the cached kernels:
     # only then can the edit below be hidden by the cache, which is what this test is about.
-    assert run(tmp_path) == "[0. 0. 0. 1.]"
-    assert (tmp_path / "estimator" / "__pycache__" / "orient-kernels.stamp").is_file()
+    assert run(tmp_path, env) == "[0. 0. 0. 1.]"
+    stamps = list(tmp_path.glob("**/orient-kernels.stamp"))
+    assert len(stamps) == 1
+    assert (stamps[0].parent.parent == tmp_path / "estimator") == (where != "NUMBA_CACHE_DIR")
     scalar = tmp_path / "estimator" / "_scalar.py"
     text = scalar.read_text()
     wrong = text.replace(
@@ -39,7 +47,7 @@ def test_editing_scalar_helpers_recompiles_the_kernels(tmp_path):
     )
     assert wrong != text
     scalar.write_text(wrong)  # only the inlined helper changes, not _rotation_kernels.py
-    assert run(tmp_path) == "[ 0.  0.  0. -1.]"
+    assert run(tmp_path, env) == "[ 0.  0.  0. -1.]"
 
 
 def test_a_kernel_built_for_other_kernels_refuses_a_call_from_python():
