@@ -7,9 +7,9 @@
   anchor, ...) so that a busy machine slows all three alike; the medians and the ratio of each
   to the anchor (target: at most 3x).
 - `orient daemon --simulate`: seconds from the process's start to its "kernels ready" log line
-  and to its first live line, with the kernels in numba's cache (a later start) and, with
-  `--cold`, from an empty cache (a fresh install's first start: NUMBA_CACHE_DIR pointed at a new
-  folder), each once.
+  and to its first live line, from an empty cache (a fresh install's first start: NUMBA_CACHE_DIR
+  pointed at a new folder; shown with `--cold`), then with the kernels that start left in it (a
+  later start), each once.
 - `--compile [TREE ...]`: CPU seconds of a cold compile of the estimator's kernel set (the causal
   filter 6D and 9D, then the smoother) in a fresh process with an empty NUMBA_CACHE_DIR, per
   checkout given (default: this one), run in turn; and the functions numba compiled, by their
@@ -263,9 +263,13 @@ def main() -> int:
     print(f"{'command':30s} {'median s':>9s} {'vs numpy':>9s}")
     for name, v in res["commands"].items():
         print(f"{name:30s} {v['median_s']:9.3f} {v['ratio']:8.2f}x")
-    starts = {"later start (cached kernels)": daemon_start(None, listen=True)}
+    # both on a fresh NUMBA_CACHE_DIR: the first start fills it, the later one loads from it (the
+    # cache beside the sources may hold kernels of other sources, or none)
+    cache = tempfile.mkdtemp()
+    first = daemon_start(cache, listen=False)
+    starts = {"later start (cached kernels)": daemon_start(cache, listen=True)}
     if args.cold:
-        starts["first start (empty cache)"] = daemon_start(tempfile.mkdtemp(), listen=False)
+        starts["first start (empty cache)"] = first
     res["daemon"] = starts
     print(
         f"\n{'orient daemon --simulate':30s} {'1st line s':>10s} {'kernels s':>10s} {'live s':>8s}"
