@@ -1,17 +1,18 @@
 """A first start's kernel compile, split into two lanes that two processes run at the same time.
 
-Compiling `_kernel.run` from an empty cache is ~15 CPU-s of numba's own work (typing, lowering to
-LLVM, optimising), spread over ~40 kernels it calls: numba compiles each kernel `run` calls, with
-what that one calls, while it types `run`, one after the other on one core. numba caches each
+Compiling `_kernel.run` from an empty cache is ~16 CPU-s of numba's own work (typing, lowering to
+LLVM, optimising), spread over the ~40 kernels it calls and its own ~5: numba compiles each kernel
+`run` calls, with what that one calls, while it types `run`, one after the other on one core. numba caches each
 kernel in its own file and loads a callee from there when another process has compiled it first,
 so the callees can be compiled in two processes at once: `compile_lane("beside")` in a second
 process, `compile_lane("main")` in this one; then `run` (and `_block_update`, which needs both
 lanes) compiles here and loads the rest from the cache.
 
 Each lane kernel is compiled for the argument types `run` calls it with, built from its
-parameters' names (`_ARG_TYPES`; any other name is a float64). Best effort: a kernel whose
+parameters' names (`_arg_types`; any other name is a float64). Best effort: a kernel whose
 signature changed is compiled again when `run` is typed, never wrongly (numba types each call by
-its own arguments), and `tests/estimator/test_lanes.py` says which lane entry no longer matches.
+its own arguments), and `tests/service/test_fast_start.py` says which lane kernel `run` compiled
+again.
 """
 
 from __future__ import annotations
