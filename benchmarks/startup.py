@@ -14,7 +14,7 @@
   filter 6D and 9D, then the smoother) in a fresh process with an empty NUMBA_CACHE_DIR, per
   checkout given (default: this one), run in turn; and the functions numba compiled, by their
   own (exclusive) CPU time. Then the causal filter's compile as a first daemon start splits it
-  (`estimator._lanes`): lane "beside", lane "main", then `run` with both cached, each measured
+  (`estimator.lanes`): lane "beside", lane "main", then `run` with both cached, each measured
   alone, and the CPU path to `run` compiled when the two lanes run at once on two free cores.
 - `orient listen -n 20` on that daemon: seconds to its first line and the latency column of its
   first and last lines (fresh samples only: a few ms).
@@ -170,9 +170,9 @@ _LANE = r"""
 import json, sys, time
 import numpy as np
 c0 = time.process_time()
-from estimator import OrientationFilter, _lanes
+from estimator import OrientationFilter, lanes
 c1 = time.process_time()
-failed = _lanes.compile_lane(sys.argv[1]) if sys.argv[1] else []
+failed = lanes.compile_lane(sys.argv[1]) if sys.argv[1] else []
 c2 = time.process_time()
 if sys.argv[2] == "run":
     t = np.arange(200) * 0.005
@@ -197,11 +197,11 @@ def _child(tree: str, code: str, cache: str, *args: str) -> dict:
 
 def cold_compile(tree: str) -> dict:
     """CPU seconds of compiling the kernel set of the checkout `tree` from an empty cache; and,
-    where the checkout has `estimator._lanes`, the causal filter's compile as a first daemon
+    where the checkout has `estimator.lanes`, the causal filter's compile as a first daemon
     start splits it: each lane in its own process, then `run` with both lanes cached (one after
     the other, so each is CPU time of its own, whatever the machine's load)."""
     out = _child(tree, _COLD, tempfile.mkdtemp())
-    if os.path.isfile(os.path.join(tree, "estimator", "_lanes.py")):
+    if os.path.isfile(os.path.join(tree, "estimator", "lanes.py")):
         cache = tempfile.mkdtemp()
         beside = _child(tree, _LANE, cache, "beside", "")
         main = _child(tree, _LANE, cache, "main", "run")

@@ -765,21 +765,21 @@ def warm_simulated(scenario: str, seed: int) -> None:
 
 def _compile_in_lanes(sensor, helpers: list) -> None:
     """On a first start (the filter's kernel not in numba's cache): compile its callees in two
-    processes at once (`estimator._lanes`): a second one (appended to `helpers`) compiles lane
+    processes at once (`estimator.lanes`): a second one (appended to `helpers`) compiles lane
     "beside", then, for a simulated sensor, the rotation kernels (`warm_simulated`); this one
     compiles lane "main", then waits for the other's lane before `_warm_up` compiles `run`,
     which loads both lanes from the cache. Nothing on a later start. If the second process
     cannot start or fails, `run` compiles what is missing itself (one lane, as before)."""
     import subprocess
 
-    from estimator import _lanes
+    from estimator import lanes
 
-    if _lanes.run_is_cached():
+    if lanes.run_is_cached():
         return
     code = (
         "import sys; from service import fast_start as s; s.numba_messages_plain(); "
         "s.blas_without_scipy_linalg(); "
-        "from estimator._lanes import compile_lane; compile_lane('beside'); "
+        "from estimator.lanes import compile_lane; compile_lane('beside'); "
         "print('lane done', flush=True); "
         "from service.daemon import warm_simulated as w; "
         "sys.argv[1] and w(sys.argv[1], int(sys.argv[2]))"
@@ -796,7 +796,7 @@ def _compile_in_lanes(sensor, helpers: list) -> None:
         helper = None
     else:
         helpers.append(helper)
-    _lanes.compile_lane("main")
+    lanes.compile_lane("main")
     if helper is not None:
         helper.stdout.readline()  # its lane is in the cache ('' if it ended without: no matter)
 

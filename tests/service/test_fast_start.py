@@ -72,7 +72,7 @@ def test_the_installed_command_writes_its_output_whole_and_prints_its_summary(tm
 _LANES_PROBE = """
 import json, sys
 from numba.core import event
-from estimator import _lanes
+from estimator import lanes
 from service.config import DaemonConfig, SensorConfig
 from service.daemon import _compile_in_lanes, _warm_up
 
@@ -84,16 +84,16 @@ class Listener(event.Listener):
         pass
 event.register("numba:compile", Listener())
 sensor = SensorConfig(type="simulated", scenario="slow-rotation")
-before = _lanes.run_is_cached()
+before = lanes.run_is_cached()
 helpers = []
 _compile_in_lanes(sensor, helpers)
-lanes = list(compiled)
+in_lanes = list(compiled)
 _warm_up(DaemonConfig().filter, sensor)
-after = _lanes.run_is_cached()
+after = lanes.run_is_cached()
 codes = [h.wait(timeout=300) for h in helpers]
 again = []
 _compile_in_lanes(sensor, again)  # a later start: nothing to do
-print(json.dumps([before, after, codes, lanes, compiled[len(lanes):], len(again)]))
+print(json.dumps([before, after, codes, in_lanes, compiled[len(in_lanes):], len(again)]))
 """
 
 
@@ -101,7 +101,7 @@ def test_a_first_start_compiles_the_kernels_in_two_processes_and_a_later_start_i
     # from an empty cache: the second process compiles lane "beside" (and the rotation kernels),
     # this one lane "main"; `run` then compiles with every lane kernel loaded from the cache
     # (each signature as `run` calls it: none compiled again), and once cached nothing is spawned
-    from estimator._lanes import LANES
+    from estimator.lanes import LANES
 
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": ROOT}
     proc = subprocess.run(
