@@ -1405,7 +1405,7 @@ def _accumulate_mag(blk, r, mx, my, mz):
     blk.mag_count += 1
 
 
-@kernel(inline="always")  # a separate kernel would optimise and build _block_update's again
+@kernel
 def _end_block(st, blk, cache, p, f, q0, q1, q2, q3, rec, rec_n, want_rec, i):
     """The block's time reached update_period_s: its covariance work and corrections
     (`_block_update`) on the state's q. Returns the corrected q."""
