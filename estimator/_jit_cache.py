@@ -39,30 +39,36 @@ def _digest() -> str:
 
 
 def _cache_dirs() -> list[Path]:
-    """Where numba keeps these modules' cache: beside the sources, or under NUMBA_CACHE_DIR."""
-    dirs = [_HERE / "__pycache__"]
+    """Where numba keeps these modules' cache: under NUMBA_CACHE_DIR if set, else beside them."""
     root = os.environ.get("NUMBA_CACHE_DIR")
-    if root:
-        try:  # numba names the folder after the sources' folder and a hash of its path
-            from numba.core.caching import _CacheLocator
+    if not root:
+        return [_HERE / "__pycache__"]
+    try:  # numba names the folder after the sources' folder and a hash of its path
+        from numba.core.caching import _CacheLocator
 
-            dirs.append(Path(root) / _CacheLocator.get_suitable_cache_subpath(str(_HERE / "x.py")))
-        except (ImportError, AttributeError):  # older numba: the path itself
-            dirs.append(Path(root) / str(_HERE).lstrip(os.sep))
-    return [d for d in dirs if d.is_dir()]
+        return [Path(root) / _CacheLocator.get_suitable_cache_subpath(str(_HERE / "x.py"))]
+    except (ImportError, AttributeError):  # older numba: the path itself
+        return [Path(root) / str(_HERE).lstrip(os.sep)]
 
 
 def refresh() -> None:
-    """Drop cached kernels built from other sources than these (best effort: never raises)."""
+    """Drop cached kernels built from other sources than these (best effort: never raises).
+
+    A cache folder that does not exist yet is created with the stamp: otherwise the next process
+    would find the kernels a first one compiled there without a stamp, and drop them (a first
+    daemon start's second process dropped the first's)."""
     try:
         digest = _digest()
         for d in _cache_dirs():
             stamp = d / _STAMP
             if stamp.is_file() and stamp.read_text() == digest:
                 continue
-            for name in _SOURCES:
-                for f in d.glob(f"{name[:-3]}.*.nb[ic]"):
-                    f.unlink(missing_ok=True)
+            if d.is_dir():
+                for name in _SOURCES:
+                    for f in d.glob(f"{name[:-3]}.*.nb[ic]"):
+                        f.unlink(missing_ok=True)
+            else:
+                d.mkdir(parents=True, exist_ok=True)
             stamp.write_text(digest)
     except OSError:
         pass  # a read-only install: its cache was built with its own sources

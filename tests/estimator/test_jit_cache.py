@@ -13,7 +13,17 @@ ESTIMATOR = Path(__file__).resolve().parents[2] / "estimator"
 
 
 def run(root: Path, env: dict) -> str:
-    code = "from estimator import rotation as r; print(r.multiply([0, 1, 0, 0], [0, 0, 1, 0]))"
+    """x ⊗ y as the kernels compute it, and how many kernels the process compiled."""
+    code = (
+        "from numba.core import event\n"
+        "n = []\n"
+        "class L(event.Listener):\n"
+        "    def on_start(self, ev): n.append(1)\n"
+        "    def on_end(self, ev): pass\n"
+        "event.register('numba:compile', L())\n"
+        "from estimator import rotation as r\n"
+        "print(r.multiply([0, 1, 0, 0], [0, 0, 1, 0]), len(n))"
+    )
     return subprocess.run(
         [sys.executable, "-c", code],
         cwd=root,
@@ -31,12 +41,11 @@ def test_editing_scalar_helpers_recompiles_the_kernels(tmp_path, where):
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
     if where == "NUMBA_CACHE_DIR":
         env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
-    assert run(tmp_path, env) == "[0. 0. 0. 1.]"  # x ⊗ y = z, and now cached on disk
-    # Where Python writes no bytecode (PYTHONDONTWRITEBYTECODE), __pycache__ did not exist when the
-    # first run checked the cache, so no stamp was written and the second run recompiles anyway.
-    # Run once more so that the stamp is there and the next run would load the cached kernels:
-    # only then can the edit below be hidden by the cache, which is what this test is about.
-    assert run(tmp_path, env) == "[0. 0. 0. 1.]"
+    first = run(tmp_path, env)  # x ⊗ y = z, and now cached on disk
+    assert first.startswith("[0. 0. 0. 1.] ") and first != "[0. 0. 0. 1.] 0"
+    # the cache folder did not exist when the first run checked it: it was created with the
+    # stamp, so the second run loads the cached kernels (and the edit below could be hidden)
+    assert run(tmp_path, env) == "[0. 0. 0. 1.] 0"
     stamps = list(tmp_path.glob("**/orient-kernels.stamp"))
     assert len(stamps) == 1
     assert (stamps[0].parent.parent == tmp_path / "estimator") == (where != "NUMBA_CACHE_DIR")
@@ -47,7 +56,7 @@ def test_editing_scalar_helpers_recompiles_the_kernels(tmp_path, where):
     )
     assert wrong != text
     scalar.write_text(wrong)  # only the inlined helper changes, not _rotation_kernels.py
-    assert run(tmp_path, env) == "[ 0.  0.  0. -1.]"
+    assert run(tmp_path, env).startswith("[ 0.  0.  0. -1.] ")
 
 
 def test_a_kernel_built_for_other_kernels_refuses_a_call_from_python():
