@@ -567,7 +567,7 @@ def _reported_std(p, s, out):
         out[k] = math.sqrt(max(s[_P + (3 + k) * 7], 0.0) + c2 + d * d)
 
 
-@kernel
+@kernel(python=True)
 def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     n = t.shape[0]
     r = np.empty((3, 3))

@@ -6,16 +6,24 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ESTIMATOR = Path(__file__).resolve().parents[2] / "estimator"
 
 
-def run(root: Path, cache_dir: Path | None) -> str:
-    code = "from estimator import rotation as r; print(r.multiply([0, 1, 0, 0], [0, 0, 1, 0]))"
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    if cache_dir is not None:
-        env["NUMBA_CACHE_DIR"] = str(cache_dir)
+def run(root: Path, env: dict) -> str:
+    """x ⊗ y as the kernels compute it, and how many kernels the process compiled."""
+    code = (
+        "from numba.core import event\n"
+        "n = []\n"
+        "class L(event.Listener):\n"
+        "    def on_start(self, ev): n.append(1)\n"
+        "    def on_end(self, ev): pass\n"
+        "event.register('numba:compile', L())\n"
+        "from estimator import rotation as r\n"
+        "print(r.multiply([0, 1, 0, 0], [0, 0, 1, 0]), len(n))"
+    )
     return subprocess.run(
         [sys.executable, "-c", code],
         cwd=root,
@@ -27,22 +35,20 @@ def run(root: Path, cache_dir: Path | None) -> str:
     ).stdout.strip()
 
 
-@pytest.mark.parametrize("cache", ["beside the sources", "under NUMBA_CACHE_DIR"])
-def test_editing_scalar_helpers_recompiles_the_kernels(tmp_path, cache):
-    # numba keeps its cache beside the sources unless NUMBA_CACHE_DIR names another root (a
-    # read-only install, a container): the stamp must follow the cache to either place.
-    cache_dir = tmp_path / "numba-cache" if cache == "under NUMBA_CACHE_DIR" else None
+@pytest.mark.parametrize("where", ["beside the sources", "NUMBA_CACHE_DIR"])
+def test_editing_scalar_helpers_recompiles_the_kernels(tmp_path, where):
     shutil.copytree(ESTIMATOR, tmp_path / "estimator", ignore=shutil.ignore_patterns("__pycache__"))
-    assert run(tmp_path, cache_dir) == "[0. 0. 0. 1.]"  # x ⊗ y = z, and now cached on disk
-    # Where Python writes no bytecode (PYTHONDONTWRITEBYTECODE), __pycache__ did not exist when the
-    # first run checked the cache, so no stamp was written and the second run recompiles anyway.
-    # Run once more so that the stamp is there and the next run would load the cached kernels:
-    # only then can the edit below be hidden by the cache, which is what this test is about.
-    assert run(tmp_path, cache_dir) == "[0. 0. 0. 1.]"
-    # The stamp sits beside the cache files, wherever numba put them.
-    where = tmp_path / "estimator" / "__pycache__" if cache_dir is None else cache_dir
-    stamps = list(where.rglob("orient-kernels.stamp"))
-    assert len(stamps) == 1 and list(stamps[0].parent.glob("_rotation_kernels.*.nbi"))
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
+    if where == "NUMBA_CACHE_DIR":
+        env["NUMBA_CACHE_DIR"] = str(tmp_path / "cache")
+    first = run(tmp_path, env)  # x ⊗ y = z, and now cached on disk
+    assert first.startswith("[0. 0. 0. 1.] ") and first != "[0. 0. 0. 1.] 0"
+    # the cache folder did not exist when the first run checked it: it was created with the
+    # stamp, so the second run loads the cached kernels (and the edit below could be hidden)
+    assert run(tmp_path, env) == "[0. 0. 0. 1.] 0"
+    stamps = list(tmp_path.glob("**/orient-kernels.stamp"))
+    assert len(stamps) == 1
+    assert (stamps[0].parent.parent == tmp_path / "estimator") == (where != "NUMBA_CACHE_DIR")
     scalar = tmp_path / "estimator" / "_scalar.py"
     text = scalar.read_text()
     wrong = text.replace(
@@ -50,4 +56,14 @@ def test_editing_scalar_helpers_recompiles_the_kernels(tmp_path, cache):
     )
     assert wrong != text
     scalar.write_text(wrong)  # only the inlined helper changes, not _rotation_kernels.py
-    assert run(tmp_path, cache_dir) == "[ 0.  0.  0. -1.]"
+    assert run(tmp_path, env).startswith("[ 0.  0.  0. -1.] ")
+
+
+def test_a_kernel_built_for_other_kernels_refuses_a_call_from_python():
+    # built without a Python entry point: a call from Python must raise, not jump into nothing
+    from estimator import _kernel
+    from estimator._layout import FILTER_DTYPE
+
+    f = np.zeros(1, FILTER_DTYPE)
+    with pytest.raises(TypeError, match="called only from other kernels"):
+        _kernel._reset_block(f[0]["block"])
