@@ -555,7 +555,7 @@ def _offset_in_use(s, p):
         s[_HOUT + k] = s[_HREF + k] + out[k]
 
 
-@kernel
+@kernel(python=True)  # also read by HardIron.std
 def _reported_std(p, s, out):
     """out (3,) ← the 1σ of the offset in use, per axis: √(P_hh + c² + d²). c = soft_rel × |f| is
     the consider term for the soft iron the model leaves out (its bias on h is the same on every
