@@ -211,7 +211,19 @@ def _heading_from_mag(q0, q1, q2, q3, mx, my, mz):
 
 
 @kernel
-def _reset_block(blk):
+def _start_rw(st, blk):
+    """blk.int_rw ← −R at the block's start: since dR/dt = R [ω]×, the misalignment's transition
+    ∫R [ω]× dt over the block is R_end − R_start, added at the end (`_propagate`), with nothing
+    summed per sample."""
+    r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
+    for a in range(3):
+        for b in range(3):
+            blk.int_rw[a, b] = -r[3 * a + b]
+
+
+@kernel
+def _reset_block(st, blk):
+    """Open a new block at the state's attitude."""
     blk.time_s = 0.0
     for k in range(3):
         blk.int_rf[k] = 0.0
@@ -221,7 +233,7 @@ def _reset_block(blk):
     for i in range(3):
         for j in range(3):
             blk.int_r[i, j] = 0.0
-            blk.int_rw[i, j] = 0.0
+    _start_rw(st, blk)
     blk.rest_gyr_count = 0
     blk.rest_gyr_s = 0.0
     blk.acc_count = 0
@@ -254,6 +266,10 @@ def _propagate(st, blk, p, x, nx):
     """φ' = φ − S δb − W δm over the block (S = ∫R dt, W = ∫R [ω]× dt: the bias's and the gyro
     misalignment's transitions); add process noise. (x is zero here.)"""
     T = blk.time_s
+    r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
+    for a in range(3):
+        for b in range(3):
+            blk.int_rw[a, b] += r[3 * a + b]  # now R_end − R_start = ∫R [ω]× dt
     _hold_misalignment(st, T)
     _tilt_consider_lowpass(st, p, T)
     # rows φ: M = Φ P  (only rows 0..2 change): M_φ· = P_φ· − S P_b· − W P_m·
@@ -655,7 +671,7 @@ def _block_update(st, blk, cache, p, x, h, rec, rec_n, want_rec, i):
     state and, if a quiet accelerometer says the tilt is far off, re-level. Sets st.last_flags."""
     T = blk.time_s
     if not T > 0.0:
-        _reset_block(blk)
+        _reset_block(st, blk)
         return
     nx = nx_used(p)
     for k in range(NX):
@@ -691,7 +707,7 @@ def _block_update(st, blk, cache, p, x, h, rec, rec_n, want_rec, i):
         _store_std(st, p)
         rec_n[1] = 1  # the nominal tilt jumped: the smoother does not smooth across it
     st.last_flags = flags
-    _reset_block(blk)
+    _reset_block(st, blk)
 
 
 @kernel
@@ -1222,7 +1238,7 @@ def run(p, f, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
             )
             continue
         if has_mag and m_ok and not st.heading_from_mag:
-            q0, q1, q2, q3 = _heading_start(st, p, q0, q1, q2, q3, mx, my, mz, i, rec_n)
+            q0, q1, q2, q3 = _heading_start(st, blk, p, q0, q1, q2, q3, mx, my, mz, i, rec_n)
             r = qrotmat(q0, q1, q2, q3)
         dt = _advance_time(st, t[i])
         dt_int = dt  # the time integrated: none across a gap
@@ -1336,12 +1352,12 @@ def _start(st, blk, p, ti, fx, fy, fz, m_ok, mx, my, mz, i, rec_n):
         rec_n[2] = min(rec_n[2], i)
     st.time = ti
     _init_covariance(st, p, heading)
-    _reset_block(blk)
     st.velocity[0] = 0.0
     st.velocity[1] = 0.0
     st.position[0] = 0.0
     st.position[1] = 0.0
     _store_q(st, q0, q1, q2, q3)
+    _reset_block(st, blk)
     _store_std(st, p)
     r = qrotmat(q0, q1, q2, q3)
     st.world_force[0] = r[0] * fx + r[1] * fy + r[2] * fz
@@ -1363,7 +1379,7 @@ def _advance_time(st, ti):
 @kernel(inline="always")
 def _integrate_gyro(st, blk, r, q0, q1, q2, q3, gx, gy, gz, dt):
     """q ← q ⊗ Exp(ω dt), ω = (I + [m]×)(ω_meas − b) (m: the gyro's misalignment), with the
-    block's ∫R dt, ∫R [ω]× dt and angles turned. Returns q."""
+    block's ∫R dt and angles turned (∫R [ω]× dt is R_end − R_start: `_start_rw`). Returns q."""
     ux = gx - st.gyro_bias[0]
     uy = gy - st.gyro_bias[1]
     uz = gz - st.gyro_bias[2]
@@ -1394,10 +1410,6 @@ def _integrate_gyro(st, blk, r, q0, q1, q2, q3, gx, gy, gz, dt):
         blk.int_r[row, 0] += c0 * r0 + ca * k0 + cb * dot * rx
         blk.int_r[row, 1] += c0 * r1 + ca * k1 + cb * dot * ry
         blk.int_r[row, 2] += c0 * r2 + ca * k2 + cb * dot * rz
-        # ∫R [ω]× dt ≈ Σ R [r]× (R at the step's start: the rest is second order in m)
-        blk.int_rw[row, 0] += k0
-        blk.int_rw[row, 1] += k1
-        blk.int_rw[row, 2] += k2
     q0, q1, q2, q3 = qmul(q0, q1, q2, q3, dq0, dq1, dq2, dq3)
     q0, q1, q2, q3 = qrenorm(q0, q1, q2, q3)
     blk.turned += th
@@ -1611,9 +1623,15 @@ def _rec_start(st, p, rec, rec_n, i):
 
 
 @kernel
-def _heading_start(st, p, q0, q1, q2, q3, mx, my, mz, i, rec_n):
+def _heading_start(st, blk, p, q0, q1, q2, q3, mx, my, mz, i, rec_n):
     """The first magnetometer sample after a 6D start: take the heading from it. Returns q."""
     q = _heading_from_mag(q0, q1, q2, q3, mx, my, mz)
+    # the jump is no turn of the gyro's: the block's R_end − R_start keeps only what it turned
+    ra = qrotmat(q0, q1, q2, q3)
+    rb = qrotmat(q[0], q[1], q[2], q[3])
+    for a in range(3):
+        for b in range(3):
+            blk.int_rw[a, b] += ra[3 * a + b] - rb[3 * a + b]
     st.heading_from_mag = True
     rec_n[2] = min(rec_n[2], i)
     st.P[2, 2] = p[P_INIT_HEADING_STD] ** 2
