@@ -58,7 +58,12 @@ class Motion:
         if self.t.shape[0] == 1:
             out = np.repeat(self._table, tt.shape[0], axis=0)
         else:
-            out = np.empty((tt.shape[0], 10))
-            for j in range(10):
-                out[:, j] = np.interp(tt, self.t, self._table[:, j])
+            # np.interp per column, done once for all ten: the chip samples a few ticks per
+            # register read, so ten calls' overhead was most of a simulated daemon's CPU.
+            # Outside the table the end values hold, as np.interp's do.
+            i = np.clip(np.searchsorted(self.t, tt, side="right") - 1, 0, self.t.shape[0] - 2)
+            t0 = self.t[i]
+            w = np.clip((tt - t0) / (self.t[i + 1] - t0), 0.0, 1.0)[:, None]
+            a = self._table[i]
+            out = a + w * (self._table[i + 1] - a)
         return out[:, 0:3], out[:, 3:6], out[:, 6:9], out[:, 9]

@@ -2,6 +2,7 @@
 
 import errno
 
+import numpy as np
 import pytest
 from smbus2 import i2c_msg
 
@@ -105,3 +106,21 @@ def test_cpu_ns_counts_cpu_time_not_time_the_thread_waited():
     assert wall >= 0.2e9  # four sleeps of 50 ms happened inside the transfers
     assert bus.cpu_ns <= cpu  # within the process's own CPU time
     assert bus.cpu_ns < 0.02e9  # (with wall time it would be >= 0.2 s)
+
+
+@pytest.mark.parametrize("wrap", [True, False])
+def test_motion_samples_as_numpy_interp_per_column(wrap):
+    # numpy's own interpolation is the oracle, column by column, inside the table, at its knots,
+    # and past both ends (held, or wrapped round)
+    from drivers.emulated.motion import Motion
+
+    rng = np.random.default_rng(3)
+    t = np.cumsum(rng.uniform(0.001, 0.01, 200))
+    gyr, acc, mag = (rng.normal(size=(200, 3)) for _ in range(3))
+    m = Motion(t, gyr, acc, mag, temp_c=rng.normal(25, 1, 200), wrap=wrap)
+    times = np.concatenate([t[:5], rng.uniform(t[0] - 0.5, t[-1] + 0.5, 300), [t[-1], t[0]]])
+    got = np.hstack([m.sample(times)[k].reshape(len(times), -1) for k in range(4)])
+    tt = t[0] + np.mod(times - t[0], t[-1] - t[0]) if wrap else times
+    table = np.hstack([gyr, acc, mag, m.temp_c[:, None]])
+    want = np.stack([np.interp(tt, t, table[:, j]) for j in range(10)], axis=1)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
