@@ -119,6 +119,19 @@ from ._scalar import jl_coeffs, qexp, qmul, qnormalize, qrenorm, qrotmat, tilt_q
 from .params import G
 
 
+@kernel(inline="always")
+def _p_times(st, h, src, dst, nx):
+    """h[dst:dst+nx] ← P h[src:src+nx], by P's rows (P is symmetric): one contiguous pass per
+    nonzero entry of the sparse row (measurement and transition rows have a few)."""
+    for i in range(nx):
+        h[dst + i] = 0.0
+    for j in range(nx):
+        hj = h[src + j]
+        if hj != 0.0:
+            for i in range(nx):
+                h[dst + i] += st.P[j, i] * hj
+
+
 @kernel
 def _update_1(st, x, h, y, r, tilt_ok, nx):
     """Scalar Kalman update y = h·x + v, var(v) = r, on the error mean x (NX) and st.P.
@@ -127,14 +140,7 @@ def _update_1(st, x, h, y, r, tilt_ok, nx):
     on φx, φy is zeroed (heading-only correction); if tilt_ok is False or st.mis_held, the gain on
     the gyro misalignment is zeroed (it is then a consider state: `_hold_misalignment`). Returns y²/S.
     """
-    # P h by P's rows (P is symmetric): one contiguous pass per nonzero entry of the sparse row
-    for i in range(nx):
-        h[NX + i] = 0.0
-    for j in range(nx):
-        hj = h[j]
-        if hj != 0.0:
-            for i in range(nx):
-                h[NX + i] += st.P[j, i] * hj
+    _p_times(st, h, 0, NX, nx)
     sv = r
     hx = 0.0
     for i in range(nx):
@@ -368,18 +374,8 @@ def _rows_transition(st, x, h, ra, rb, nx):
     # P' = Φ P Φᵀ through u = G P (rows ra, rb of the product, kept in h[2*NX:4*NX]): with P
     # symmetric and G free of columns ra, rb, P'[ra, j] = P[ra, j] + u0_j for every other j
     # (and its mirror), and the 2x2 block at (ra, rb) adds G P Gᵀ: one pass per nonzero of G
-    for j in range(nx):
-        h[2 * NX + j] = 0.0
-        h[3 * NX + j] = 0.0
-    for k in range(nx):
-        hk0 = h[k]
-        hk1 = h[NX + k]
-        if hk0 == 0.0 and hk1 == 0.0:
-            continue
-        for j in range(nx):
-            pk = st.P[k, j]
-            h[2 * NX + j] += hk0 * pk
-            h[3 * NX + j] += hk1 * pk
+    _p_times(st, h, 0, 2 * NX, nx)
+    _p_times(st, h, NX, 3 * NX, nx)
     s00 = 0.0
     s01 = 0.0
     s11 = 0.0
@@ -439,19 +435,9 @@ def _prior_pair(st, blk, p, x, h, y0, y1, r, nx, factor):
     than the update dropped, so a long acceleration cannot run the kinematic states away.
     Returns (True if down-weighted, the updated factor).
     """
-    # S = H P Hᵀ through P h0, P h1 (in the scratch h[NX:2*NX], h[3*NX:4*NX]), by P's rows
-    for j in range(nx):
-        h[NX + j] = 0.0
-        h[3 * NX + j] = 0.0
-    for i in range(nx):
-        hi0 = h[i]
-        hi1 = h[2 * NX + i]
-        if hi0 == 0.0 and hi1 == 0.0:
-            continue
-        for j in range(nx):
-            pij = st.P[i, j]
-            h[NX + j] += pij * hi0
-            h[3 * NX + j] += pij * hi1
+    # S = H P Hᵀ through P h0, P h1 (in the scratch h[NX:2*NX], h[3*NX:4*NX])
+    _p_times(st, h, 0, NX, nx)
+    _p_times(st, h, 2 * NX, 3 * NX, nx)
     s00 = 0.0
     s01 = 0.0
     s11 = 0.0
