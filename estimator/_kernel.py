@@ -277,7 +277,7 @@ def _propagate(st, blk, p, x, nx):
         for b in range(3):
             blk.int_rw[a, b] += r[3 * a + b]  # now R_end − R_start = ∫R [ω]× dt
     _hold_misalignment(st, T)
-    _tilt_consider_lowpass(st, p, T)
+    _tilt_consider_lowpass(st, p, T, r)
     # rows φ: M = Φ P  (only rows 0..2 change): M_φ· = P_φ· − S P_b· − W P_m·
     for i in range(3):
         si0 = blk.int_r[i, 0]
@@ -316,13 +316,13 @@ def _propagate(st, blk, p, x, nx):
 
 
 @kernel
-def _tilt_consider_lowpass(st, p, T):
+def _tilt_consider_lowpass(st, p, T, r):
     """The unmodelled accelerometer bias's tilt covariance st.tilt_consider (world xx, yy, xy,
     rad²) = σ²/g² M Mᵀ, M = the world x, y rows of R low-passed over tilt_consider_time_s (a bias
     b, fixed in the body, tilts the estimate by its horizontal world projection averaged over the
     tilt's memory: a still sensor keeps all of it, a turning one averages it out). A state saved
-    before this term (its rows zero, not fresh) keeps the constant σ²/g². T: the block's s."""
-    r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
+    before this term (its rows zero, not fresh) keeps the constant σ²/g². T: the block's s;
+    r: R of st.quat (row-major 9-tuple, the caller's)."""
     m = st.tilt_consider_rows
     if st.tilt_consider_fresh:
         for a in range(2):
