@@ -900,7 +900,50 @@ def _steady_gravity(st, blk, p, T):
 @kernel
 def _tilt_consistency(st, blk, cache, p, T, steady, f0, f1, f2):
     """A consistency test of the tilt against the accelerometer, once per block, after its
-    corrections. Returns True if it raised the tilt covariance.
+    corrections (`_tilt_disagreement`), and the reported 1σ's cover of what it saw
+    (`_report_disagreement`). Returns True if it raised the tilt covariance."""
+    raised, ux, uy, ang = _tilt_disagreement(st, blk, cache, p, T, steady, f0, f1, f2)
+    _report_disagreement(st, p, ux, uy, ang)
+    return raised
+
+
+@kernel
+def _report_disagreement(st, p, ux, uy, ang):
+    """st.relevel_report (world xx, yy, xy, rad²): what the reported attitude covariance adds so
+    that its variance about the disagreement's horizontal axis (ux, uy) is at least ang² (rad).
+
+    The gain waits for evidence that a disagreement is a tilt error and not a motion
+    (`relevel_speed_change_m_s`); the report does not: an estimate that a quiet accelerometer
+    contradicts beyond its uncertainty is off by up to ang as far as anyone can tell, and the 1σ
+    says so at once. Only the outputs read it (the 1σ, the covariance; not P, so never the
+    gain). ang = 0: no significant disagreement, nothing added."""
+    st.relevel_report[0] = 0.0
+    st.relevel_report[1] = 0.0
+    st.relevel_report[2] = 0.0
+    if not ang > 0.0:
+        return
+    if ux == 0.0 and uy == 0.0:
+        ux = 1.0  # upside down exactly: any horizontal axis
+    cxx = st.tilt_consider[0]
+    cyy = st.tilt_consider[1]
+    cxy = st.tilt_consider[2]
+    if cxx == 0.0 and cyy == 0.0:  # a state saved before the low-passed term: the constant one
+        cxx = tilt_consider_var(p)
+        cyy = cxx
+    pu = ux * ux * (st.P[0, 0] + cxx) + 2.0 * ux * uy * (st.P[0, 1] + cxy)
+    pu += uy * uy * (st.P[1, 1] + cyy)
+    add = ang * ang - pu
+    if add > 0.0:
+        st.relevel_report[0] = add * ux * ux
+        st.relevel_report[1] = add * uy * uy
+        st.relevel_report[2] = add * ux * uy
+
+
+@kernel
+def _tilt_disagreement(st, blk, cache, p, T, steady, f0, f1, f2):
+    """The consistency test proper. Returns (raised, ux, uy, ang): True if it raised the tilt
+    covariance, and the significant disagreement seen (a steady block's, else the quiet
+    low-pass's): its horizontal world axis and angle, rad (ang = 0: none).
 
     T: the block's duration, s; steady, f: `_steady_gravity`'s. The gravity information reaches
     the tilt through linearised velocity/position priors, whose pull vanishes (upside down:
@@ -922,15 +965,22 @@ def _tilt_consistency(st, blk, cache, p, T, steady, f0, f1, f2):
     """
     ptilt = 0.5 * (st.P[0, 0] + st.P[1, 1])
     quiet_dis = False
+    qang = 0.0
+    qx = 0.0
+    qy = 0.0
     if st.rest_quiet_s > 0.0:
-        ok, _, _, ang, lag, var = _lp_vertical(st, cache, p)
+        ok, v0, v1, qang, lag, var = _lp_vertical(st, cache, p)
         var += ptilt
         quiet_dis = (
             ok
-            and ang > p[P_RELEVEL_MIN_ANGLE]
-            and ang * ang > p[P_RELEVEL_GATE] * var
-            and lag < 0.5 * ang
+            and qang > p[P_RELEVEL_MIN_ANGLE]
+            and qang * qang > p[P_RELEVEL_GATE] * var
+            and lag < 0.5 * qang
         )
+        hq = math.sqrt(v0 * v0 + v1 * v1)
+        if hq > 0.0:
+            qx = v1 / hq  # v × e_z, as `_level_onto`
+            qy = -v0 / hq
     ang = 0.0
     var = 0.0
     ux = 0.0
@@ -962,9 +1012,9 @@ def _tilt_consistency(st, blk, cache, p, T, steady, f0, f1, f2):
         st.relevel_disagree_s = 0.0
         for k in range(3):
             st.relevel_dv[k] = 0.0
-        return False
+        return False, 0.0, 0.0, 0.0
     if not block_dis:
-        return False
+        return False, qx, qy, qang
     # Read as motion (the estimate right), the disagreement is the world acceleration
     # w − |w| e_z (its direction only: an accelerometer scale error is no motion). A steady
     # block hardly turns, so it holds no centripetal part to speak of (under 2 °/s × 2 m/s =
@@ -977,18 +1027,18 @@ def _tilt_consistency(st, blk, cache, p, T, steady, f0, f1, f2):
     st.relevel_dv[2] += (w2 - nw) * T
     dv2 = st.relevel_dv[0] ** 2 + st.relevel_dv[1] ** 2 + st.relevel_dv[2] ** 2
     if not dv2 > p[P_RELEVEL_SPEED] ** 2:
-        return False
+        return False, ux, uy, ang
     if st.relevel_disagree_s < p[P_RELEVEL_INFLATE_T]:
-        return False
+        return False, ux, uy, ang
     pu = ux * ux * st.P[0, 0] + 2.0 * ux * uy * st.P[0, 1] + uy * uy * st.P[1, 1]
     add = ang * ang - pu
     if not add > 0.0:
-        return False
+        return False, ux, uy, ang
     st.P[0, 0] += add * ux * ux
     st.P[0, 1] += add * ux * uy
     st.P[1, 0] += add * ux * uy
     st.P[1, 1] += add * uy * uy
-    return True
+    return True, ux, uy, ang
 
 
 @kernel
@@ -1077,6 +1127,7 @@ def _level_onto(st, p, v0, v1, ang):
     st.relevel_disagree_s = 0.0
     for k in range(3):
         st.relevel_dv[k] = 0.0
+        st.relevel_report[k] = 0.0  # the tilt is on the accelerometer's vertical now
     st.relevels += 1
 
 
@@ -1096,6 +1147,9 @@ def _store_std(st, p):
             acc += ch * r[6 + i] * r[6 + i]
         else:
             acc = c * (r[i] * r[i] + r[3 + i] * r[3 + i]) + ch * r[6 + i] * r[6 + i]
+        # an observed disagreement's cover (`_report_disagreement`)
+        acc += st.relevel_report[0] * r[i] * r[i] + st.relevel_report[1] * r[3 + i] * r[3 + i]
+        acc += 2.0 * st.relevel_report[2] * r[i] * r[3 + i]
         for j in range(3):
             rji = r[3 * j + i]
             for k in range(3):
@@ -1128,10 +1182,10 @@ def _write_cov(out_cov, i, st, cv, ch):
     cxx, cyy, cxy = cv, cv, 0.0
     if st.tilt_consider[0] != 0.0 or st.tilt_consider[1] != 0.0:
         cxx, cyy, cxy = st.tilt_consider[0], st.tilt_consider[1], st.tilt_consider[2]
-    out_cov[i, 0] = st.P[0, 0] + cxx
-    out_cov[i, 1] = st.P[1, 1] + cyy
+    out_cov[i, 0] = st.P[0, 0] + cxx + st.relevel_report[0]
+    out_cov[i, 1] = st.P[1, 1] + cyy + st.relevel_report[1]
     out_cov[i, 2] = st.P[2, 2] + ch * st.heading_from_mag
-    out_cov[i, 3] = st.P[0, 1] + cxy
+    out_cov[i, 3] = st.P[0, 1] + cxy + st.relevel_report[2]
     out_cov[i, 4] = st.P[0, 2]
     out_cov[i, 5] = st.P[1, 2]
 

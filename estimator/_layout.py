@@ -99,6 +99,7 @@ FIELDS = (
     ("state", "bias_at_bound_s", "bias_at_bound_s", (), F8, "s the gyro-bias estimate spent at its bound (any axis), since the start"),
     ("state", "relevel_disagree_s", "relevel_disagree_s", (), F8, "s the quiet accelerometer has disagreed with the estimate beyond its uncertainty"),
     ("state", "relevel_dv", "relevel_disagree_dv", (3,), F8, "the steady blocks' disagreement read as a world acceleration, integrated over the disagreement: the speed change a motion would need, m/s"),
+    ("state", "relevel_report", "relevel_disagree_cov", (3,), F8, "what the reported 1σ adds for the last block's significant disagreement with the accelerometer (world xx, yy, xy; not in P), rad²"),
     ("state", "relevels", "relevels", (), I8, "count of re-levellings"),
     ("state", "prev_gyr", "prev_gyr", (3,), F8, "previous gyro sample (rest detection's noise estimate), rad/s"),
     ("state", "prev_acc", "prev_acc", (3,), F8, "previous accelerometer sample, m/s²"),

@@ -100,6 +100,8 @@ def test_the_field_list_names_every_field_of_the_record_once():
     # the tilt consider term's low-pass, and the re-level's speed-change sum
     added |= {"tilt_consider_rows": 6, "tilt_consider_fresh": 1, "tilt_consider_cov": 3}
     added |= {"relevel_disagree_dv": 3}
+    # the reported 1σ's cover of an observed disagreement
+    added |= {"relevel_disagree_cov": 3}
     assert {k: widths.pop(k) for k in added} == added
     assert widths.pop("covariance") == L.NX * L.NX
     v5 = dict(L.V5_LAYOUT)

@@ -21,6 +21,7 @@ DEG = np.pi / 180.0
 FS = 200.0
 G0 = 9.80665  # m/s², standard gravity
 SPEED_CHANGE = 2.0  # m/s, relevel_speed_change_m_s's default (docs/filter.md)
+BLOCK_S = 0.06  # s, update_period_s's default
 # EuRoC's ADIS16448 measured about 4.5 °/s on z (../shared/data/real/README.md)
 LARGE_BIAS = np.array([1.0, -2.0, 4.5]) * DEG
 
@@ -114,13 +115,10 @@ def test_a_quiet_sensor_is_relevelled_within_3_s(angle_deg):
         # below 90° the raised covariance lets the gravity update bring it back by itself
         n = est.releveled.sum()
         assert n == 1 if angle_deg > 90 else n <= 1
-        # once the disagreement is evident, an error of 10° never comes with a 1σ about its axis
-        # under 3°. Evident: a steady block, then relevel_inflate_time_s, and a disagreement that
-        # no motion of the carrier explains: read as a linear acceleration, 2 g sin(θ/2), it
-        # has changed the speed by more than relevel_speed_change_m_s (20°: 0.59 s)
+        # an error of 10° never comes with a 1σ about its axis under 3° beyond the first steady
+        # block that can see it (the block holding the jump is not steady: two blocks)
         sig = _sigma_about_error_axis(est, up_true)
-        accel = 2.0 * G0 * np.sin(np.deg2rad(angle_deg) / 2)
-        late = t >= quiet_from + max(0.4, SPEED_CHANGE / accel + 0.2)
+        late = t > quiet_from + 2 * BLOCK_S
         assert not np.any((err > 10) & (np.rad2deg(sig) < 3) & late)
     assert f.counts["relevels"] <= 1
 
@@ -132,6 +130,49 @@ def _sigma_about_error_axis(est, up_body):
     u = np.cross(v, [0.0, 0.0, 1.0])
     u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
     return np.sqrt(np.einsum("ni,nij,nj->n", u, est.attitude_cov, u))
+
+
+def _exactly_off(angle_deg, seed=0):
+    """As `_wrong_then_still`, but the wrong pose is the final one turned by `angle_deg` about a
+    horizontal world axis, so that the verticals differ by exactly `angle_deg`."""
+    rng = np.random.default_rng(seed)
+    q_final = Rotation.from_rotvec([0.05, -0.02, 0.3])
+    q_wrong = Rotation.from_rotvec(np.deg2rad(angle_deg) * np.array([0.6, -0.8, 0.0])) * q_final
+    parts = []
+    for q, dur in ((q_wrong, 3.0), (q_final, 6.0)):
+        n = int(dur * FS)
+        acc = q.inv().apply([0.0, 0.0, G0]) + rng.normal(0, 150e-6 * G0 * np.sqrt(FS), (n, 3))
+        gyr = np.array([0.2, 0.1, -0.3]) * DEG + rng.normal(0, 0.01 * DEG * np.sqrt(FS), (n, 3))
+        parts.append((gyr, acc))
+    gyr = np.vstack([p[0] for p in parts])
+    acc = np.vstack([p[1] for p in parts])
+    return np.arange(len(gyr)) / FS, gyr, acc, q_final.inv().apply([0.0, 0.0, 1.0])
+
+
+@pytest.mark.parametrize("angle_deg", [10.0, 15.0, 20.0, 45.0, 90.0, 170.0])
+def test_the_reported_sigma_covers_an_observed_disagreement_at_once(angle_deg):
+    """A quiet sensor exactly angle_deg off: beyond the first steady block after the error
+    appears, no sample has an error over 10° with a 1σ about its axis under 3° (causal and
+    smoother). The report does not wait for the speed-change evidence; the gain does: the
+    covariance that sets it (the filter's P, saved in its state) still has the tilt's 1σ of
+    under 1° 0.15 s after the onset at 10-20°, while the report covers the error."""
+    t, gyr, acc, up_true = _exactly_off(angle_deg)
+    onset = 3.0
+    f = OrientationFilter()
+    for est in (f.update(t, gyr, acc), smooth(t, gyr, acc)):
+        err = np.rad2deg(np.arccos(np.clip(_up_body(est.quat) @ up_true, -1, 1)))
+        assert err[(t >= onset) & (t < onset + 0.1)].min() > angle_deg - 0.5  # really that far off
+        sig = np.rad2deg(_sigma_about_error_axis(est, up_true))
+        late = t > onset + 2 * BLOCK_S
+        assert not np.any((err > 10) & (sig < 3) & late)
+    if angle_deg <= 20.0:
+        g = OrientationFilter()
+        n = int((onset + 0.15) * FS)
+        est = g.update(t[:n], gyr[:n], acc[:n])
+        p = np.array(g.state["fields"]["covariance"]).reshape(16, 16)
+        assert np.rad2deg(np.sqrt(max(p[0, 0], p[1, 1]))) < 1.0  # the gain has not moved
+        err = np.rad2deg(np.arccos(np.clip(_up_body(est.quat[-1:]) @ up_true, -1, 1)))[0]
+        assert np.rad2deg(_sigma_about_error_axis(est, up_true)[-1]) >= 0.95 * err  # the report has
 
 
 @pytest.mark.parametrize("scenario", ["static", "slow-rotation", "translation", "vibration"])
