@@ -1134,8 +1134,9 @@ def _level_onto(st, p, v0, v1, ang):
 @kernel
 def _store_std(st, p):
     """1σ of the local error δθ = R^T φ: sqrt(diag(R^T (P_φφ + C) R)), C = the unmodelled
-    accelerometer bias's tilt variance on world x, y (`tilt_consider_var`) and, once the heading
-    came from the magnetometer, its constant heading error on world z."""
+    accelerometer bias's tilt variance on world x, y (`tilt_consider_var`), an observed tilt
+    disagreement's cover (st.relevel_report) and, once the heading came from the magnetometer,
+    its constant heading error on world z."""
     r = qrotmat(st.quat[0], st.quat[1], st.quat[2], st.quat[3])
     c = tilt_consider_var(p)
     cxx, cyy, cxy = st.tilt_consider[0], st.tilt_consider[1], st.tilt_consider[2]
@@ -1178,7 +1179,8 @@ def _write_cov(out_cov, i, st, cv, ch):
     """out_cov[i] = the attitude error's covariance about the world's x, y, z (ENU) axes, rad²,
     packed (xx, yy, zz, xy, xz, yz): P_φφ (φ is world-aligned: q_true = Exp(φ) ⊗ q, so this is
     R Σ_δθ Rᵀ of the local error) plus the unmodelled accelerometer bias's tilt variance cv on x, y
-    and, once the heading came from the magnetometer (st.heading_from_mag), its constant error ch on z."""
+    and, once the heading came from the magnetometer (st.heading_from_mag), its constant error ch on z,
+    and an observed tilt disagreement's cover st.relevel_report (`_report_disagreement`)."""
     cxx, cyy, cxy = cv, cv, 0.0
     if st.tilt_consider[0] != 0.0 or st.tilt_consider[1] != 0.0:
         cxx, cyy, cxy = st.tilt_consider[0], st.tilt_consider[1], st.tilt_consider[2]

@@ -89,6 +89,7 @@ FRESH = {
     "interpolation.md": ["benchmarks/interpolation.py", "--keys", "200", "--queries", "500",
                          "--smooth-keys", "300", "--repeat", "1"],
     "robustness.md": ["benchmarks/robustness.py", "--quick", "--rows", "50 Hz"],
+    "relevel.md": ["benchmarks/relevel.py", "--angles", "20"],
 }  # fmt: skip
 
 
