@@ -276,7 +276,17 @@ def _propagate(st, blk, p, x, nx):
     for a in range(3):
         for b in range(3):
             blk.int_rw[a, b] += r[3 * a + b]  # now R_end − R_start = ∫R [ω]× dt
-    _hold_misalignment(st, T)
+    if _hold_misalignment(st, T):
+        # held (in motion), the misalignment is a consider state for what gravity sees: its
+        # transition's heading row (world z) is dropped. Not learned there, its only role is to
+        # widen the attitude's covariance where the estimate may be off by it; a heading off by
+        # up to 2 |m| sin(θ/2) adds nothing that matters to the heading's own variance (6D:
+        # unbounded; 9D: the magnetometer's consider, 2.3°), but the heading-tilt correlation it
+        # would build through the shared m lets the magnetometer move the tilt and gravity the
+        # heading (BROAD causal 9D 1.905° with the row, 1.865° without; 6D 0.691° -> 0.688°).
+        # Dropped in the record too, so that a smoother run with the states is the same model.
+        for b in range(3):
+            blk.int_rw[2, b] = 0.0
     _tilt_consider_lowpass(st, p, T, r)
     # rows φ: M = Φ P  (only rows 0..2 change): M_φ· = P_φ· − S P_b· − W P_m·
     for i in range(3):
@@ -350,11 +360,12 @@ def _hold_misalignment(st, T):
     reads as tilt, and where it comes with the turn (a swing) it is a misalignment's signature:
     on BROAD's translation trials the estimate ran to 5° against a prior of 0.5°. There it is a
     consider state: its covariance still widens the attitude's, but it is not updated.
-    T: the block's duration, s."""
+    T: the block's duration, s. Returns st.mis_held."""
     # (with no uncertainty left in it, as in a state saved before these states, there is
     # nothing to hold: the plain update then gives what it gave before, to the bit)
     pm = st.P[X_M, X_M] + st.P[X_M + 1, X_M + 1] + st.P[X_M + 2, X_M + 2]
     st.mis_held = st.rest_quiet_s < T and pm > 0.0
+    return st.mis_held
 
 
 @kernel

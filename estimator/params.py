@@ -145,9 +145,8 @@ class FilterParams:
         0.2 * _DEG,
         "prior 1σ per axis of that rotation (with estimate_gyro_misalignment)",
         "real logs and BROAD leave-one-group-out (docs/filter.md): the Phidgets and Fusion logs "
-        "need >= 0.2° to beat VQF (fitted there: 0.85° and 0.5°); BROAD's objective picks 0.3° "
-        "in 4 of 6 folds and 0 in 2 (causal 6D +0.4 % at 0.2°, +2 % at 0.3°); 0.2° is the "
-        "smallest that serves both",
+        "need >= 0.2° to beat VQF (fitted there: 0.85° and 0.5°); BROAD's objective picks 0.2° "
+        "in 5 of 6 folds and in-sample (causal 6D as with the states off, 9D −2 %)",
         slot="P_MIS_INIT",
         kernel=lambda p: p.gyro_misalignment_std_rad if p.estimate_gyro_misalignment else 0.0,
     )

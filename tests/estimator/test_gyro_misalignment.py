@@ -98,6 +98,26 @@ def test_the_reported_tilt_sigma_covers_a_2_percent_scale_error_at_30_deg_s(m):
     assert sigma.max() < 1.5, sigma.max()
 
 
+def test_in_motion_the_states_cost_the_9d_estimate_nothing():
+    """In motion the misalignment is held (a consider state). Its transition's heading row is
+    dropped there, so that it builds no heading-tilt correlation through the shared m (by which the
+    magnetometer moved the tilt and gravity the heading): on the synthetic slow rotation with
+    exact truth (its gyro has the generator's 0.17° non-orthogonality), 9D total error with the
+    states within 2 % of without them, mean of three seeds (with the row: +3.6 %, 1.714° against
+    1.655°; BROAD causal 9D 1.905° with it, 1.865° without)."""
+    from replay import synthetic
+    from replay.metrics import rmse_deg
+
+    on, off = [], []
+    for seed in range(3):
+        rec = synthetic.generate("slow-rotation", seed=seed, duration_s=60.0)
+        for flag, out in ((True, on), (False, off)):
+            f = OrientationFilter(estimate_gyro_misalignment=flag)
+            q = f.update(rec.t, rec.gyr, rec.acc, rec.mag).quat
+            out.append(rmse_deg(q, rec.quat, rec.movement)["total"])
+    assert np.mean(on) < 1.02 * np.mean(off)
+
+
 def test_the_smoother_leaves_the_misalignment_off_unless_asked():
     t, gyr, acc, truth = _turning(M_HOBBY, duration_s=60.0)
     late = t > t[-1] / 2
