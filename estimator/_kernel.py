@@ -359,8 +359,8 @@ def _hold_misalignment(st, T):
     steady, whatever its rate) teaches it. In motion, an acceleration the priors do not explain
     reads as tilt, and where it comes with the turn (a swing) it is a misalignment's signature:
     on BROAD's translation trials the estimate ran to 5° against a prior of 0.5°. There it is a
-    consider state: its covariance still widens the attitude's, but it is not updated.
-    T: the block's duration, s. Returns st.mis_held."""
+    consider state: its covariance still widens the tilt's (`_propagate` drops its heading
+    row), but it is not updated. T: the block's duration, s. Returns st.mis_held."""
     # (with no uncertainty left in it, as in a state saved before these states, there is
     # nothing to hold: the plain update then gives what it gave before, to the bit)
     pm = st.P[X_M, X_M] + st.P[X_M + 1, X_M + 1] + st.P[X_M + 2, X_M + 2]
