@@ -512,11 +512,16 @@ def _mag_update(st, blk, p, x, h, rest_gyr_norm, nx):
         st.mag_undisturbed_s = 0.0
         st.mag_disturbed = True
     # A new homogeneous field (moved to another room) is accepted once it has stayed consistent
-    # while the sensor rotated: a disturbance fixed to the body would not survive rotation.
+    # while the sensor rotated: a disturbance fixed to the body would not survive rotation. The
+    # evidence is the angle turned, not the time: mag_new_field_time_s at mag_new_min_gyr_rad_s,
+    # a tenth of it at ten times that rate. (Counted in seconds, a fast-turning sensor whose
+    # field norm sits a few % off its resting value held its heading on the gyro for 20 s: BROAD
+    # 08 drifted to 11° with mag_norm_th = 0.05, which is what the cross-validation then chose.)
     cn = st.mag_candidate_norm
     if cn > 0.0 and abs(norm - cn) < nth * cn and abs(dip - st.mag_candidate_dip) < dth:
-        if rest_gyr_norm >= p[P_MAG_NEW_MIN_GYR]:
-            st.mag_candidate_s += T
+        wmin = p[P_MAG_NEW_MIN_GYR]
+        if rest_gyr_norm >= wmin:
+            st.mag_candidate_s += T * (rest_gyr_norm / wmin if wmin > 0.0 else 1.0)
         st.mag_candidate_norm += kref * (norm - cn)
         st.mag_candidate_dip += kref * (dip - st.mag_candidate_dip)
         if st.mag_disturbed and st.mag_candidate_s >= p[P_MAG_NEW_T]:

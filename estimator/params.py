@@ -416,6 +416,8 @@ class FilterParams:
     mag_new_field_time_s: float = _param(
         20.0, "a new field is accepted once it has stayed consistent this long ...", _XVAL_NONE,
         slot="P_MAG_NEW_T",
+        doc="... at mag_new_min_gyr_rad_s; faster turning shortens it in proportion (the "
+        "evidence is the angle turned through, 20 s × 20 °/s = 400°, not the time).",
     )  # fmt: skip
     mag_new_min_gyr_rad_s: float = _param(
         20.0 * _DEG, "... while the sensor rotates at least this fast", _NOT_XVAL,

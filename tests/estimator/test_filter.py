@@ -677,3 +677,27 @@ def test_motion_intensity_adaptation_helps_a_sensor_carried_fast():
 
     fixed, adapted = incl(False), incl(True)
     assert adapted < 0.92 * fixed, (adapted, fixed)
+
+
+@pytest.mark.parametrize(("rate_deg_s", "accepted_by_s"), [(200.0, 3.0), (25.0, 17.0)])
+def test_new_field_accepted_after_an_angle_turned_not_a_time(rate_deg_s, accepted_by_s):
+    # Moved into a room whose field is 25 % stronger (same north, same dip): the norm check flags
+    # it, and it is accepted once it has stayed consistent through mag_new_field_time_s (20 s) at
+    # mag_new_min_gyr_rad_s (20 °/s), i.e. 400° of turning. At 200 °/s that is 2 s, not 20 s (the
+    # heading is meanwhile on the gyro); at 25 °/s it is still 16 s.
+    rate = 100.0
+    t = np.arange(int(60 * rate)) / rate
+    omega = np.zeros((t.size, 3))
+    omega[:, 2] = rate_deg_s * DEG
+    omega[:, 0] = 5 * DEG * np.sin(2 * np.pi * 0.1 * t)
+    omega[t < 5.0] = 0.0  # still at first: the heading from the magnetometer, the bias at rest
+    sig = simulate(omega, t, seed=41)
+    moved = t >= 25.0
+    sig["mag"][moved] *= 1.25  # the new room's field, seen in the body frame
+    out = OrientationFilter().update(sig["t"], sig["gyr"], sig["acc"], sig["mag"])
+    assert out.mag_disturbed[(t > 25.2) & (t < 26.0)].all()  # the norm check sees the move
+    done = t > 25.0 + accepted_by_s
+    assert not out.mag_rejected[done].any()
+    assert out.mag_rejected[(t > 25.2) & (t < 25.0 + 0.7 * accepted_by_s)].all()
+    h = heading_deg(out.quat, sig["quat"])
+    assert h[t > 10.0].max() < 2.0  # the new field has the Earth field's north: no jump
