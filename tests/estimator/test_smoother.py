@@ -119,3 +119,41 @@ def test_smoother_survives_gaps_bad_samples_and_a_late_start():
     )
     late = tt > 5.0
     assert _rms_incl(off.quat, ref, late) < _rms_incl(causal.quat, ref, late)
+
+
+def test_a_sensor_carried_over_a_wide_area_is_levelled_as_if_its_range_were_known():
+    """Carried round a 1.5 m circle at 1.6 m/s for 90 s (10x the velocity prior's 1σ, 5x the
+    position prior's) with slow turns, like BROAD's stationary-magnet trials (0.5-0.6 m per axis
+    there): the position prior widens with the velocity prior's factor, so the default's tilt
+    error is within a few percent of a filter told the true range (position_std_m = 1.5), causal
+    and offline. (Before, the position prior's own innovations never saw the range: causal 0.99°
+    against 0.71°, offline 0.21° against 0.18°.)"""
+    from replay import synthetic as syn
+
+    ramp = syn._Step(2.0, 4.0)
+    ex, ey, ez = np.eye(3)
+    traj = syn.AnalyticTrajectory(
+        [(0.0, [
+            (ez, ramp * syn._Sines([1.0, 0.5], [0.05, 0.13], [0.0, 1.0])),
+            (ey, ramp * syn._Sines(0.2, 0.21, 0.3)),
+            (ex, ramp * syn._Sines(0.2, 0.17, 0.0)),
+        ])],
+        position=[
+            ramp * syn._Sines(1.5, 1.0 / 6.0, 0.0, t0=2.0),
+            ramp * syn._Sines(1.5, 1.0 / 6.0, np.pi / 2, t0=2.0),
+            syn._Const(0.0),
+        ],
+    )  # fmt: skip
+    rec = syn.simulate(traj, duration_s=90.0, rate_hz=200.0, seed=1,
+                       sensor=syn.SensorModel(acc_bias_sigma_m_s2=0.0), movement=lambda t: t > 10)  # fmt: skip
+
+    def incl(offline, **params):
+        if offline:
+            q = smooth(rec.t, rec.gyr, rec.acc, **params).quat
+        else:
+            q = OrientationFilter(**params).update(rec.t, rec.gyr, rec.acc).quat
+        return _rms_incl(q, rec.quat, rec.movement)
+
+    for offline, bound in ((False, 1.15), (True, 1.08)):
+        default, told = incl(offline), incl(offline, position_std_m=1.5)
+        assert default < bound * told, (offline, default, told)
