@@ -649,9 +649,9 @@ def test_predict_ahead_compensates_a_delayed_sensor(offline):
     assert fixed < 1.25 * ideal
 
 
-def test_motion_intensity_adaptation_helps_a_sensor_carried_fast():
-    """Carried round a 0.8 m circle at 1.26 m/s for 90 s (4x the velocity prior's 1σ) with slow
-    turns: the priors widened from their innovations give a lower tilt error than fixed ones."""
+def carried_round_a_circle(radius_m, period_s):
+    """90 s at 200 Hz (exact truth): carried round a horizontal circle of radius_m every
+    period_s after a 2 s rest (ramped in over 4 s) with slow turns; scored from 10 s on."""
     from replay import synthetic as syn
 
     ramp = syn._Step(2.0, 4.0)
@@ -663,13 +663,19 @@ def test_motion_intensity_adaptation_helps_a_sensor_carried_fast():
             (ex, ramp * syn._Sines(0.2, 0.17, 0.0)),
         ])],
         position=[
-            ramp * syn._Sines(0.8, 0.25, 0.0, t0=2.0),
-            ramp * syn._Sines(0.8, 0.25, np.pi / 2, t0=2.0),
+            ramp * syn._Sines(radius_m, 1.0 / period_s, 0.0, t0=2.0),
+            ramp * syn._Sines(radius_m, 1.0 / period_s, np.pi / 2, t0=2.0),
             syn._Const(0.0),
         ],
     )  # fmt: skip
-    rec = syn.simulate(traj, duration_s=90.0, rate_hz=200.0, seed=1,
-                       sensor=SensorModel(acc_bias_sigma_m_s2=0.0), movement=lambda t: t > 10)  # fmt: skip
+    return syn.simulate(traj, duration_s=90.0, rate_hz=200.0, seed=1,
+                        sensor=SensorModel(acc_bias_sigma_m_s2=0.0), movement=lambda t: t > 10)  # fmt: skip
+
+
+def test_motion_intensity_adaptation_helps_a_sensor_carried_fast():
+    """Carried round a 0.8 m circle at 1.26 m/s for 90 s (4x the velocity prior's 1σ) with slow
+    turns: the priors widened from their innovations give a lower tilt error than fixed ones."""
+    rec = carried_round_a_circle(0.8, 4.0)
 
     def incl(adapt):
         q = OrientationFilter(motion_adapt=adapt).update(rec.t, rec.gyr, rec.acc).quat

@@ -11,7 +11,7 @@ import pytest
 from estimator import OrientationEstimate, OrientationFilter, smooth
 from replay.metrics import error_angles
 
-from .test_filter import DEG, simulate, smooth_motion
+from .test_filter import DEG, carried_round_a_circle, simulate, smooth_motion
 
 
 def _rms_incl(q, ref, sel):
@@ -128,24 +128,7 @@ def test_a_sensor_carried_over_a_wide_area_is_levelled_as_if_its_range_were_know
     error is within a few percent of a filter told the true range (position_std_m = 1.5), causal
     and offline. (Before, the position prior's own innovations never saw the range: causal 0.99°
     against 0.71°, offline 0.21° against 0.18°.)"""
-    from replay import synthetic as syn
-
-    ramp = syn._Step(2.0, 4.0)
-    ex, ey, ez = np.eye(3)
-    traj = syn.AnalyticTrajectory(
-        [(0.0, [
-            (ez, ramp * syn._Sines([1.0, 0.5], [0.05, 0.13], [0.0, 1.0])),
-            (ey, ramp * syn._Sines(0.2, 0.21, 0.3)),
-            (ex, ramp * syn._Sines(0.2, 0.17, 0.0)),
-        ])],
-        position=[
-            ramp * syn._Sines(1.5, 1.0 / 6.0, 0.0, t0=2.0),
-            ramp * syn._Sines(1.5, 1.0 / 6.0, np.pi / 2, t0=2.0),
-            syn._Const(0.0),
-        ],
-    )  # fmt: skip
-    rec = syn.simulate(traj, duration_s=90.0, rate_hz=200.0, seed=1,
-                       sensor=syn.SensorModel(acc_bias_sigma_m_s2=0.0), movement=lambda t: t > 10)  # fmt: skip
+    rec = carried_round_a_circle(1.5, 6.0)
 
     def incl(offline, **params):
         if offline:
