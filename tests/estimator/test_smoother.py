@@ -11,7 +11,7 @@ import pytest
 from estimator import OrientationEstimate, OrientationFilter, smooth
 from replay.metrics import error_angles
 
-from .test_filter import DEG, simulate, smooth_motion
+from .test_filter import DEG, carried_round_a_circle, simulate, smooth_motion
 
 
 def _rms_incl(q, ref, sel):
@@ -119,3 +119,24 @@ def test_smoother_survives_gaps_bad_samples_and_a_late_start():
     )
     late = tt > 5.0
     assert _rms_incl(off.quat, ref, late) < _rms_incl(causal.quat, ref, late)
+
+
+def test_a_sensor_carried_over_a_wide_area_is_levelled_as_if_its_range_were_known():
+    """Carried round a 1.5 m circle at 1.6 m/s for 90 s (10x the velocity prior's 1σ, 5x the
+    position prior's) with slow turns, like BROAD's stationary-magnet trials (0.5-0.6 m per axis
+    there): the position prior widens with the velocity prior's factor, so the default's tilt
+    error is within a few percent of a filter told the true range (position_std_m = 1.5), causal
+    and offline. (Before, the position prior's own innovations never saw the range: causal 0.99°
+    against 0.71°, offline 0.21° against 0.18°.)"""
+    rec = carried_round_a_circle(1.5, 6.0)
+
+    def incl(offline, **params):
+        if offline:
+            q = smooth(rec.t, rec.gyr, rec.acc, **params).quat
+        else:
+            q = OrientationFilter(**params).update(rec.t, rec.gyr, rec.acc).quat
+        return _rms_incl(q, rec.quat, rec.movement)
+
+    for offline, bound in ((False, 1.15), (True, 1.08)):
+        default, told = incl(offline), incl(offline, position_std_m=1.5)
+        assert default < bound * told, (offline, default, told)
