@@ -140,3 +140,42 @@ def test_a_sensor_carried_over_a_wide_area_is_levelled_as_if_its_range_were_know
     for offline, bound in ((False, 1.15), (True, 1.08)):
         default, told = incl(offline), incl(offline, position_std_m=1.5)
         assert default < bound * told, (offline, default, told)
+
+
+def test_the_backward_pass_models_the_forward_pass_transition_exactly():
+    """Where a block has no measurement (the accelerometer unusable, no magnetometer, turning, so
+    no rest), the forward pass's covariance after the block is F23 P_a F23ᵀ, P_a from the block
+    before by the forward pass's own transition and process noise. The backward pass recomputes
+    P_a (`_propagated`) and inverts F23 (`_finv`) from the record alone: F23⁻¹ P⁺ F23⁻ᵀ must give
+    back its P_a, or the smoother would weigh the blocks differently from the filter."""
+    from estimator._backward_pass import _finv, _propagated, _unpack
+    from estimator._kernel import nx_used, rec_size
+    from estimator._layout import R_DX, R_IDX
+
+    rate = 200.0
+    t = np.arange(int(12 * rate)) / rate
+    omega = np.stack([0.4 * np.sin(0.7 * t), 0.3 * np.cos(0.5 * t), 0.5 + 0.2 * np.sin(t)], 1)
+    sim = simulate(omega, t, mag=False)
+    gyr, acc = sim["gyr"], sim["acc"].copy()
+    acc[t >= 2.0] = np.nan  # from 2 s on, nothing corrects the propagation
+    fwd = OrientationFilter(estimate_gyro_misalignment=False)
+    nx = int(nx_used(fwd._p))
+    rec = np.empty((t.size // 10, int(rec_size(nx))))
+    rec_n = np.array([0, 0, t.size], dtype=np.int64)
+    fwd._run(t, gyr, acc, None, rec, rec_n)
+    n = int(rec_n[0])
+    Pp, Pn, Pa, F, tmp = (np.empty((nx, nx)) for _ in range(5))
+    checked = 0
+    for r in range(1, n):
+        if t[int(rec[r - 1, R_IDX])] < 2.5:
+            continue
+        _unpack.py_func(rec[r - 1], R_DX + nx, nx, Pp)
+        _unpack.py_func(rec[r], R_DX + nx, nx, Pn)
+        _propagated.py_func(fwd._p, rec[r], Pp, nx, F, tmp, Pa)
+        _finv.py_func(rec[r], nx, F)
+        back = F @ Pn @ F.T
+        # each entry against the size its variances allow (√(P_ii P_jj))
+        scale = np.sqrt(np.outer(np.diag(Pa), np.diag(Pa)))
+        assert np.all(np.abs(back - Pa) <= 1e-9 * scale + 1e-20), (r, np.abs(back - Pa).max())
+        checked += 1
+    assert checked > 100
