@@ -1075,8 +1075,10 @@ def _level_onto(st, p, v0, v1, ang):
     tv = p[P_INIT_TILT_STD] ** 2
     st.P[0, 0] = tv
     st.P[1, 1] = tv
-    # the heading was integrated through the wrong attitude too
-    st.P[2, 2] = min(max(hv, p[P_INIT_HEADING_STD] ** 2), p[P_HEADING_VAR_MAX])
+    # the heading was integrated through the wrong attitude too, but a turn about a horizontal
+    # axis by ang moves it by far less than ang: re-opening it to init_heading_std_rad made the
+    # next magnetometer blocks re-take it through the just-reset tilt (the ground robot, issue 13)
+    st.P[2, 2] = min(max(hv, ang * ang), p[P_HEADING_VAR_MAX])
     st.velocity_prior_factor = 0.0
     st.position_prior_factor = 0.0
     st.relevel_disagree_s = 0.0

@@ -701,3 +701,27 @@ def test_new_field_accepted_after_an_angle_turned_not_a_time(rate_deg_s, accepte
     assert out.mag_rejected[(t > 25.2) & (t < 25.0 + 0.7 * accepted_by_s)].all()
     h = heading_deg(out.quat, sig["quat"])
     assert h[t > 10.0].max() < 2.0  # the new field has the Earth field's north: no jump
+
+
+def test_a_relevel_keeps_the_heading_it_knows():
+    # The synthetic ground robot with its magnet removed exactly (a clean magnetometer) re-levels
+    # at rest a few times by 1.5-3°, about horizontal axes. A re-level used to re-open the heading's
+    # variance to init_heading_std_rad (10°), so the next blocks re-took the heading from a field
+    # seen through the just-reset tilt, off by tan(dip) times its residual: jumps of ~1.4° on seed
+    # 0, heading RMSE 1.26/1.19/1.51° on seeds 0-2 (VQF 0.76/0.41/0.54°). A turn about a horizontal
+    # axis by a moves the heading by far less than a, so the heading keeps max(its variance, a²).
+    from replay import synthetic
+
+    errs = []
+    for seed in range(3):
+        rec = synthetic.plan("ground-hard-soft-iron", seed=seed).record(seed=seed)
+        truth = rec.meta["truth"]
+        mag = np.linalg.solve(truth["mag_distortion"], (rec.mag - truth["mag_offset_ut"]).T).T
+        f = OrientationFilter()
+        est = f.update(rec.t, rec.gyr, rec.acc, mag)
+        assert est.releveled.any()  # the case this is about
+        scored = rec.movement & (rec.t >= rec.meta["first_turn_end_s"])
+        errs.append(
+            np.rad2deg(np.sqrt(np.mean(error_angles(est.quat, rec.quat)["heading"][scored] ** 2)))
+        )
+    assert np.mean(errs) < 1.05, errs
