@@ -288,17 +288,38 @@ def ecosystem(
     return table
 
 
+def _process_wall_cpu(cmd: list[str]) -> tuple[float, float]:
+    """(wall s, CPU s: user + system of the process and its children) of `cmd`; it must succeed."""
+    import subprocess
+
+    start = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)  # the usage of its whole tree (workers included)
+    wall = time.perf_counter() - start
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode:
+        raise subprocess.CalledProcessError(proc.returncode, cmd)
+    return wall, usage.ru_utime + usage.ru_stime
+
+
 def many_logs(count: int, rate_hz: float, repeat: int, console, fmt: str = "csv") -> Table:
     """`orient replay DIR -o OUTDIR` over `count` one-minute logs against `orient replay LOG -o OUT`
     on one log of `count` minutes (the same samples), both as whole processes, in turn; medians.
-    Target (issue 16): the many short logs no slower per sample than the one long log."""
+    Target (issue 16): the many short logs no slower per sample than the one long log.
+
+    Both runs may use every core: the folder's with one worker process a core (each on one
+    thread), the long log's with its reader, checks and writer threads. The target is on wall
+    time (what a user waits for). CPU time (user + system, workers included) is shown beside it:
+    on a loaded machine the wall ratio also measures how much of the cores the scheduler gives
+    each (a process with more runnable threads gets more), the CPU ratio only the work done."""
     orient = [sys.executable, "-m", "service.cli", "replay"]
     compile_bytecode()
     one = make_log(1.0, rate_hz)
     long = make_log(float(count), rate_hz)
     suffix = {"csv": ".csv", "mcap": ".mcap"}[fmt]
     table = Table(title=f"{count} one-minute logs against one {count}-minute log ({fmt}, medians)")
-    for col in ("logs", "samples", "wall s", "µs / sample", "per sample vs the long log", "target"):
+    for col in ("logs", "samples", "wall s", "µs / sample", "per sample vs the long log",
+                "target", "CPU s", "CPU vs the long log"):  # fmt: skip
         table.add_column(col, justify="right")
     with tempfile.TemporaryDirectory() as tmp:
         logs, outs = Path(tmp) / "logs", Path(tmp) / "outs"
@@ -308,20 +329,24 @@ def many_logs(count: int, rate_hz: float, repeat: int, console, fmt: str = "csv"
             for i in range(1, count):  # the same minute under other names: the cost is the same
                 os.link(logs / f"log000{suffix}", logs / f"log{i:03d}{suffix}")
             formats.write(Path(tmp) / f"long{suffix}", long)
-        short_s, long_s = [], []
+        short, long_ = [], []
         for k in range(repeat):
             with console.status(f"run {k + 1} of {repeat}: {count} short logs, then the long one"):
-                short_s.append(_process_s([*orient, str(logs), "-o", str(outs)]))
-                long_s.append(_process_s([*orient, str(Path(tmp) / f"long{suffix}"), "-o",
-                                          str(Path(tmp) / f"out{suffix}")]))  # fmt: skip
+                short.append(_process_wall_cpu([*orient, str(logs), "-o", str(outs)]))
+                long_.append(_process_wall_cpu([*orient, str(Path(tmp) / f"long{suffix}"), "-o",
+                                                str(Path(tmp) / f"out{suffix}")]))  # fmt: skip
         n = len(long)
-        ratio = float(np.median(np.array(short_s) / np.array(long_s)))
+        (short_s, short_cpu), (long_s, long_cpu) = np.array(short).T, np.array(long_).T
+        ratio = float(np.median(short_s / long_s))
+        cpu_ratio = float(np.median(short_cpu / long_cpu))
         style = "green" if ratio <= 1.0 else "red"
         table.add_row(f"{count} x 1 min", f"{len(one) * count:,}", f"{np.median(short_s):.2f}",
                       f"{np.median(short_s) / (len(one) * count) * 1e6:.2f}",
-                      f"[{style}]{ratio:.2f}x[/{style}]", "<= 1x")  # fmt: skip
+                      f"[{style}]{ratio:.2f}x[/{style}]", "<= 1x",
+                      f"{np.median(short_cpu):.2f}", f"{cpu_ratio:.2f}x")  # fmt: skip
         table.add_row(f"1 x {count} min", f"{n:,}", f"{np.median(long_s):.2f}",
-                      f"{np.median(long_s) / n * 1e6:.2f}", "1.00x", "")  # fmt: skip
+                      f"{np.median(long_s) / n * 1e6:.2f}", "1.00x", "",
+                      f"{np.median(long_cpu):.2f}", "1.00x")  # fmt: skip
     console.print(table)
     return table
 

@@ -197,8 +197,8 @@ def replay_many(
             # one process a core already keeps every core busy: threads in each would only
             # take turns with the other processes (and cost a hand-over per chunk)
             threads = jobs < (os.cpu_count() or 1)
-            _warm_before_fork(options)
-            with ProcessPoolExecutor(max_workers=jobs) as pool:
+            _warm_before_fork(options, paths)
+            with ProcessPoolExecutor(max_workers=jobs, initializer=_keep_freed_memory) as pool:
                 futures = [pool.submit(_task, *a, threads) for a in args]
                 for fut in as_completed(futures):
                     r = fut.result()
@@ -207,23 +207,63 @@ def replay_many(
     return [results[p] for p in paths]
 
 
-def _warm_before_fork(options: ReplayOptions) -> None:
-    """Load the compiled kernels every log's replay uses (the filter's, the checks' rotations,
-    the CSV formatter's) here, once, when the workers are forked from this process: each worker
-    then starts with them instead of spending ~0.4 s of its core on numba's first use."""
+def _warm_before_fork(options: ReplayOptions, paths: list[str]) -> None:
+    """Do here, once, before the workers are forked from this process, what every worker would
+    otherwise do on its first log: import the formats (the registry imports every format's module
+    on first use, and the readers their libraries) and load the compiled kernels of the reader,
+    the checks, the filter and the writer (~0.3-0.4 s of a core per worker otherwise). A replay
+    of a two-second synthetic log, written in the batch's output format, in a scratch folder."""
     import multiprocessing
 
     if multiprocessing.get_context().get_start_method() != "fork":  # the pool's context
         return  # spawned workers import afresh: nothing loaded here would reach them
+    import tempfile
+
     import numpy as np
 
     from estimator import rotation
     from replay import runner
-    from replay.formats import numtext
+    from replay.recording import Recording
 
     runner.warm_up(dict(options.filter_params))
     rotation.to_matrix(rotation.exp(np.zeros((1, 3))))
-    numtext.rows([np.zeros(1)])
+    try:
+        formats.detect(paths[0])  # imports every format's module, and finds the first log's
+    except (ValueError, OSError, IndexError):
+        pass  # that log's task will say what is wrong with it
+    n = 400
+    t = np.arange(n) / 200.0
+    still = np.zeros((n, 3)), np.tile([0.0, 0.0, 9.81], (n, 1)), np.tile([20.0, 0.0, -40.0], (n, 1))
+    rec = Recording(t=t, gyr=still[0], acc=still[1], mag=still[2], rate_hz=200.0)
+    with tempfile.TemporaryDirectory(prefix="orient-warm-") as tmp:
+        log = os.path.join(tmp, f"warm{options.output_suffix}")
+        try:
+            formats.write(log, rec)
+            runner.replay_log(
+                log, output=log + options.output_suffix, progress=False, threads=False
+            )
+        except (ValueError, OSError):
+            pass  # a warm-up only: the logs' own replays report any problem
+
+
+def _keep_freed_memory() -> None:
+    """In a worker (glibc only): keep the memory a log's replay freed for the next log's arrays.
+    By default glibc gives arrays over its adaptive threshold their own mmap and trims the free
+    top of the heap, so each log's chunk, estimates and output text (~20 MB a one-minute log)
+    came back from the kernel a page fault per 4 kB: ~5,000 faults a log, 3-4x the long log's
+    faults per sample and ~10% of a batch's CPU (mostly system time), where one long log reuses
+    the same memory chunk after chunk."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc: its allocator has its own policy
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    mallopt(m_mmap_threshold, 32 << 20)  # arrays up to 32 MB from the heap, not fresh mmaps
+    mallopt(m_trim_threshold, 512 << 20)  # and up to 512 MB of free heap kept, not trimmed
 
 
 def _unique_stems(paths: list[str]) -> dict[str, str]:

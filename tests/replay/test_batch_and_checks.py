@@ -179,6 +179,27 @@ def test_processes_and_a_plain_loop_agree(logs):
     assert batch.expand([str(root / "*.csv")]) == sorted(p for p in paths if p.endswith(".csv"))
 
 
+def test_a_batch_writes_what_single_replays_write_and_leaves_no_scratch(
+    logs, tmp_path, monkeypatch
+):
+    """The workers (forked after a warm-up replay in a scratch folder, glibc told to keep freed
+    memory, no reader or writer threads) write the same bytes as one replay of each log."""
+    import tempfile
+
+    _, paths = logs
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    out = tmp_path / "out"
+    batch.replay_many(paths, batch.ReplayOptions(output=str(out)), jobs=2)
+    assert list(scratch.iterdir()) == []  # the warm-up's folder is gone
+    for p in paths:
+        single = tmp_path / "single.csv"
+        batch.replay_one(p, batch.ReplayOptions(), output=str(single))
+        stem = p.rsplit("/", 1)[-1].rsplit(".", 1)[0]
+        assert (out / f"{stem}.estimate.csv").read_bytes() == single.read_bytes(), p
+
+
 def test_dask_local_cluster_gives_identical_results(logs):
     distributed = pytest.importorskip("distributed")
     _, paths = logs

@@ -106,6 +106,20 @@ class DaemonProcess:
     def status(self) -> dict:
         return self.control.status()
 
+    def wait_status(self, done, timeout: float = 60.0) -> dict:
+        """The first status for which `done(status)` holds, polled: a condition to wait for,
+        not a time to sleep, so a starved machine makes the test slower, not wrong."""
+        end = time.monotonic() + timeout
+        while True:
+            if self.proc.poll() is not None:
+                raise AssertionError(f"daemon exited {self.proc.returncode}: {self.log()}")
+            st = self.status()
+            if done(st):
+                return st
+            if time.monotonic() > end:
+                raise AssertionError(f"status condition not met in {timeout} s: {st}")
+            time.sleep(0.1)
+
     def subscriber(self, **kw) -> Subscriber:
         return Subscriber(self.pub, **kw)
 
@@ -141,15 +155,46 @@ def collect(sub: Subscriber, seconds: float, status: bool = False):
     import numpy as np
 
     recs, statuses = [], []
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        got = sub.recv(0.2)
+    _receive(sub, recs, statuses, time.monotonic() + seconds)
+    out = np.concatenate(recs) if recs else None
+    return (out, statuses) if status else out
+
+
+def collect_until(sub: Subscriber, done, timeout: float = 60.0, proc=None, status: bool = False):
+    """Estimate records (and, with `status`, status dicts) received until `done(records)` (with
+    `status`: `done(records, statuses)`) holds for those so far: it waits for the condition, not
+    for a time, so a starved machine only makes it slower. Fails after `timeout` s, or at once if
+    the daemon's process `proc` exits."""
+    import numpy as np
+
+    recs, statuses = [], []
+    end = time.monotonic() + timeout
+    checked = 0  # the records the condition was last checked on
+    while True:
+        if len(recs) > checked:  # a few messages at a time: joining them is not free
+            joined = np.concatenate(recs)
+            recs, checked = [joined], 1
+            if done(joined, statuses) if status else done(joined):
+                return (joined, statuses) if status else joined
+        if time.monotonic() > end:
+            n = sum(len(r) for r in recs)
+            raise AssertionError(f"condition not met in {timeout} s ({n} samples received)")
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"daemon exited {proc.returncode} while the test waited")
+        _receive(sub, recs, statuses, time.monotonic() + 0.1, stop_when_idle=True)
+
+
+def _receive(sub: Subscriber, recs: list, statuses: list, until: float, stop_when_idle=False):
+    """Append the messages received until the monotonic time `until` to `recs` (estimates) and
+    `statuses`; with `stop_when_idle`, stop at the first 0.1 s without one."""
+    while time.monotonic() < until:
+        got = sub.recv(0.1)
         if got is None:
+            if stop_when_idle:
+                return
             continue
         kind, value = got
         (recs if kind == "estimate" else statuses).append(value)
-    out = np.concatenate(recs) if recs else None
-    return (out, statuses) if status else out
 
 
 def assert_no_sample_lost_but_to_overflow(st: dict, log: str) -> None:

@@ -15,9 +15,15 @@ import pytest
 from estimator import OrientationFilter, rotation
 from replay.formats.mcap import read_mcap
 from service.message import Status
-from service.record import clock_offset, read_estimates, replay_segment
+from service.record import read_estimates, replay_segment
 
-from .daemon_helpers import REPO, DaemonProcess, assert_no_sample_lost_but_to_overflow, collect
+from .daemon_helpers import (
+    REPO,
+    DaemonProcess,
+    assert_no_sample_lost_but_to_overflow,
+    collect,
+    collect_until,
+)
 
 RATE = 'rate_hz = 500.0\nchip = "mpu9250"\nscenario = "slow-rotation"'
 
@@ -32,7 +38,9 @@ def test_publishes_estimates_answers_queries_and_stops_on_sigterm(tmp_path):
         st = d.wait_ready()
         assert st["sensor"]["chip"] == "MPU-9250" and st["sensor"]["has_mag"]
         with d.subscriber(status=True) as sub:
-            recs, statuses = collect(sub, 2.0, status=True)
+            recs, statuses = collect_until(
+                sub, lambda r, s: len(r) > 700 and len(s) > 0, proc=d.proc, status=True
+            )
         # Every sample, in order, none lost, each a unit quaternion with a recent time.
         assert len(recs) > 700
         assert np.all(np.diff(recs["seq"].astype(np.int64)) == 1)
@@ -164,7 +172,9 @@ def test_rotated_segments_each_replay_exactly_from_their_sidecar(tmp_path):
     record = f'[record]\ndir = "{rec_dir}"\nrotate_s = 1.0\nflush_s = 0.25'
     with DaemonProcess(tmp_path, sensor=RATE, record=record) as d:
         d.wait_ready()
-        time.sleep(3.0)
+        d.wait_status(
+            lambda st: st["recording"]["files"] >= 3 and st["recording"]["samples"] > 1000
+        )
         assert d.stop()[0] == 0, d.log()
     paths = _mcaps(rec_dir)
     assert len(paths) >= 3
@@ -188,17 +198,19 @@ def test_recording_survives_sigkill_up_to_its_last_flush(tmp_path):
     rec_dir = tmp_path / "rec"
     with DaemonProcess(tmp_path, sensor=RATE, record=f'[record]\ndir = "{rec_dir}"') as d:
         d.wait_ready()
-        time.sleep(2.5)
-        killed_ns = time.monotonic_ns()
+        # Killed once the daemon has said it flushed at least 1,000 samples: a flush after the
+        # status that counted them (its file size grew), however long a starved machine takes.
+        counted = d.wait_status(lambda st: st["recording"]["samples"] >= 1000)
+        flushed = d.wait_status(lambda st: st["recording"]["bytes"] > counted["recording"]["bytes"])
         d.proc.kill()
         d.proc.wait()
     (path,) = _mcaps(rec_dir)
+    assert path.stat().st_size >= flushed["recording"]["bytes"]  # what was flushed is there
     with pytest.warns(UserWarning, match="ends early"):
         rec = read_mcap(path)
-    last = int(rec.meta["t_ns"][-1]) - clock_offset(path)  # the file's wall stamps, as monotonic
-    assert (killed_ns - last) / 1e9 < 1.0  # at most the flush interval (0.5 s) and a burst
+    assert len(rec) >= counted["recording"]["samples"]
     est = read_estimates(path)
-    assert len(est["t_ns"]) >= len(rec) - 600 and len(est["t_ns"]) > 500
+    assert len(est["t_ns"]) >= counted["recording"]["samples"]
 
 
 def test_simulate_flag_prints_a_live_line(tmp_path):

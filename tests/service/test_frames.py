@@ -3,8 +3,6 @@ of the daemon's `[record]` table; daemon recordings hold the samples in the sens
 with the mounting as `/tf_static` `base_link -> frame_id`. Files read by rosbags' AnyReader and
 mcap's own reader; the truth from scipy."""
 
-import time
-
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -53,7 +51,7 @@ def mounted_recording(tmp_path_factory):
     sensor = 'rate_hz = 200.0\nchip = "mpu9250"\nscenario = "slow-rotation"'
     with DaemonProcess(tmp, sensor=sensor, record=record) as d:
         d.wait_ready()
-        time.sleep(2.0)
+        d.wait_status(lambda st: st["recording"]["samples"] > 300)  # not a time: a count
         assert d.stop()[0] == 0, d.log()
     (path,) = sorted(rec_dir.glob("*.mcap"))
     return path

@@ -1,7 +1,6 @@
 """The daemon's recordings, rotated segments and a file cut by SIGKILL (after `orient recover`),
 opened by mcap's Python reader, rosbags and Foxglove's @mcap/core (see tests/replay/test_mcap_readers.py)."""
 
-import time
 from collections import Counter
 
 import pytest
@@ -40,7 +39,9 @@ def test_rotated_segments_read_in_every_reader(node_reader, tmp_path):  # noqa: 
     record = f'[record]\ndir = "{rec_dir}"\nrotate_s = 1.0\nflush_s = 0.25'
     with DaemonProcess(tmp_path, sensor=RATE, record=record) as d:
         d.wait_ready()
-        time.sleep(2.5)
+        d.wait_status(
+            lambda st: st["recording"]["files"] >= 2 and st["recording"]["samples"] > 1000
+        )
         assert d.stop()[0] == 0, d.log()
     paths = sorted(rec_dir.glob("*.mcap"))
     assert len(paths) >= 2
@@ -60,7 +61,9 @@ def test_a_recording_cut_by_sigkill_is_recovered_for_every_reader(node_reader, t
     rec_dir = tmp_path / "rec"
     with DaemonProcess(tmp_path, sensor=RATE, record=f'[record]\ndir = "{rec_dir}"') as d:
         d.wait_ready()
-        time.sleep(2.0)
+        # killed after a flush that followed the status counting 300 samples (its size grew)
+        counted = d.wait_status(lambda st: st["recording"]["samples"] > 300)
+        d.wait_status(lambda st: st["recording"]["bytes"] > counted["recording"]["bytes"])
         d.proc.kill()
         d.proc.wait()
     (path,) = sorted(rec_dir.glob("*.mcap"))
@@ -97,7 +100,7 @@ def test_recordings_carry_the_noise_covariances_of_the_filter_and_sensor(tmp_pat
         tmp_path, sensor=RATE, record=f'[record]\ndir = "{rec_dir}"', extra=extra
     ) as d:
         d.wait_ready()
-        time.sleep(1.0)
+        d.wait_status(lambda st: st["recording"]["samples"] > 0)
         assert d.stop()[0] == 0, d.log()
     (path,) = sorted(rec_dir.glob("*.mcap"))
     store = get_typestore(Stores.ROS2_HUMBLE)
