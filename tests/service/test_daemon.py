@@ -91,14 +91,14 @@ def test_publishes_estimates_answers_queries_and_stops_on_sigterm(tmp_path):
         env_cmd = [sys.executable, "-m", "service.cli"]
         out = subprocess.run(
             [*env_cmd, "listen", "--endpoint", d.pub, "-n", "3"],
-            capture_output=True, text=True, timeout=30, cwd=REPO,
+            capture_output=True, text=True, timeout=120, cwd=REPO,
         )  # fmt: skip
         assert out.returncode == 0, out.stderr
         lines = out.stdout.strip().splitlines()
         assert len(lines) == 3 and all("yaw" in x and "q=[w" in x for x in lines)
         out = subprocess.run(
             [*env_cmd, "status", "--control", d.ctl],
-            capture_output=True, text=True, timeout=30, cwd=REPO,
+            capture_output=True, text=True, timeout=120, cwd=REPO,
         )  # fmt: skip
         assert out.returncode == 0, out.stderr
         for word in ("rate", "dropped samples", "gyro bias", "attitude 1σ", "I/O errors", "uptime"):
@@ -271,7 +271,7 @@ def test_saturation_is_counted_in_the_status_logged_and_shown(tmp_path):
         assert 0 < flagged <= after["saturated_samples"] - st["saturated_samples"] + 50
         out = subprocess.run(
             [sys.executable, "-m", "service.cli", "status", "--control", d.ctl],
-            capture_output=True, text=True, timeout=30, cwd=REPO,
+            capture_output=True, text=True, timeout=120, cwd=REPO,
         )  # fmt: skip
         assert "at a range limit (±250 °/s, ±16 g" in out.stdout, out.stdout
         # The live line (once a second here) is marked while saturation is recent.

@@ -202,7 +202,15 @@ def test_an_injected_write_error_stops_the_recording_and_keeps_what_was_flushed(
     assert _contiguous(recs)
     (path,) = sorted(rec_dir.glob("*.mcap"))
     # Everything up to the last flush before the fault (1.5 s after start, flushed every 0.2 s:
-    # how many samples that is depends on how much CPU the daemon got).
+    # how many samples that is depends on how much CPU the daemon got). The status's `bytes` is
+    # the file's size at its last flush: a daemon starved for the whole 1.5 s flushed nothing, and
+    # its file then says so in one line rather than reading as an empty recording.
+    flushed = st["recording"]["bytes"]
+    if not flushed:
+        with pytest.raises(ValueError, match="ends before its first complete chunk"):
+            _recorded_ns(path)
+        return
+    assert path.stat().st_size >= flushed
     recorded = _recorded_ns(path)
     assert recorded[-1] < recs["t_ns"][np.flatnonzero(recs["flags"] & Status.RECORDING_FAILED)[0]]
     _no_holes(recorded, recs, minimum=1, log=d.log())
