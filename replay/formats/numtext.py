@@ -5,7 +5,7 @@ cells a sample, so an hour at 1 kHz took most of a minute. Here a whole chunk of
 into one byte buffer by numba, without the GIL (so it overlaps the filter):
 
 - a float is written with 15 significant digits when those read back to the same float64 (most
-  "round" values: 0.1, 1.5, 1e-05), else with 17, which always do; trailing zeros are dropped,
+  "round" values: 0.1, 1.5, 1e-05; tried from 1e-8 up), else with 17, which always do; trailing zeros are dropped,
   positional for 1e-4 <= |x| < 1e16 and `d.ddde-XX` otherwise, like `repr`. The digits come from
   x * 10^k computed exactly as a double-double (Dekker's product), so the decimal is the nearest
   one; the 15-digit check is one correctly rounded IEEE division of exact operands. The text may
@@ -22,7 +22,9 @@ import itertools
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from replay.formats.pools import pool
 
@@ -30,23 +32,59 @@ _POW10 = np.array([10.0**i for i in range(23)])  # exact in float64 up to 1e22
 _TENS_BIAS = 40
 _TENS = np.array([float(f"1e{i}") for i in range(-_TENS_BIAS, 20)])  # 10^i, nearest float64
 _PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), dtype=np.uint8).copy()
-_SPLIT = 134217729.0  # 2^27 + 1, Dekker's splitter
 FLOAT_WIDTH = 24  # "-1.2345678901234567e-30" and a comma, the most a float cell takes
 INT_WIDTH = 21
 
 
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c rounded once (LLVM's fma: the instruction where the CPU has it, else libm's)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        f64 = ir.DoubleType()
+        fnty = ir.FunctionType(f64, [f64, f64, f64])
+        fn = builder.module.declare_intrinsic("llvm.fma", [f64], fnty)
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@intrinsic
+def _store8(typingctx, arr, at, value):
+    """arr[at:at + 8] = the 8 little-endian bytes of `value` (uint64), one unaligned store; the
+    caller keeps at + 8 <= arr.size (numba's slices and views cost far more per cell)."""
+    sig = types.void(arr, at, value)
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        ptr = builder.bitcast(builder.gep(data, [args[1]]), ir.IntType(64).as_pointer())
+        builder.store(args[2], ptr).align = 1
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _load8(typingctx, arr, at):
+    """The 8 bytes arr[at:at + 8] as a little-endian uint64 (one unaligned load)."""
+    sig = types.uint64(arr, at)
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        ptr = builder.bitcast(builder.gep(data, [args[1]]), ir.IntType(64).as_pointer())
+        value = builder.load(ptr)
+        value.align = 1
+        return value
+
+    return sig, codegen
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _two_product(a, b):
-    """(p, e) with p + e == a * b exactly (no FMA needed)."""
+    """(p, e) with p + e == a * b exactly (an FMA gives the rounding error of the product)."""
     p = a * b
-    c = _SPLIT * a
-    ah = c - (c - a)
-    al = a - ah
-    c = _SPLIT * b
-    bh = c - (c - b)
-    bl = b - bh
-    e = ((ah * bh - p) + ah * bl + al * bh) + al * bl
-    return p, e
+    return p, _fma(a, b, -p)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -88,29 +126,33 @@ def _digits(a, e2, n, pow10):
     return d, e10
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _div100(x):
-    """x // 100 for 0 <= x < 2^32 (uint64), by a multiply and a shift: no division instruction."""
-    return (x * np.uint64(1374389535)) >> np.uint64(37)
+_U = np.uint64  # the SWAR arithmetic below stays in uint64 (int64 with uint64 gives floats)
+_LANES_7F = _U((0x7F << 32) | 0x7F)
+_LANES_F = _U((0xF << 48) | (0xF << 32) | (0xF << 16) | 0xF)
+_ASCII_ZEROS = _U(0x3030303030303030)
+_ZERO_POINT = _U(int.from_bytes(b"0.000000", "little"))  # "0.000000", as one store
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _pairs(x, digits, end, count):
-    """The last `count` (even) digits of x (< 2^32, uint64) into digits[end - count:end]; x // 10^count."""
-    for j in range(count // 2):
-        q = _div100(x)
-        r = x - q * np.uint64(100)
-        digits[end - 2 * j - 1] = _PAIRS[2 * r + 1]
-        digits[end - 2 * j - 2] = _PAIRS[2 * r]
-        x = q
-    return x
+def _eight_digits(x):
+    """The 8 decimal digits of x (< 10^8, uint64) as ASCII, first digit in the lowest byte (so
+    one little-endian store writes them in reading order): the four 2-digit groups are split in
+    16-bit lanes, then each into its digits in 8-bit lanes, by multiplications and shifts that
+    stand in for divisions by 100 and 10 (exact in these ranges)."""
+    hi = x // _U(10000)
+    merged = hi | ((x - hi * _U(10000)) << _U(32))
+    top = ((merged * _U(10486)) >> _U(20)) & _LANES_7F
+    hundreds = ((merged - _U(100) * top) << _U(16)) + top
+    tens = ((hundreds * _U(103)) >> _U(10)) & _LANES_F
+    tens += (hundreds - _U(10) * tens) << _U(8)
+    return tens + _ASCII_ZEROS
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _digit_text(d, n, out, at):
-    """The n (15 or 17) decimal digits of d into out[at:at + n], two at a time, without
-    divisions (and without a slice: a view costs a reference count in the inner loop)."""
-    hi = np.int64(np.float64(d) / 1e8)  # d // 10^8, give or take one: fixed below
+def _digit_text(d, out, at):
+    """The 17 decimal digits of d (10^16 <= d < 10^17) into out[at:at + 17], with two 8-byte
+    stores (out must have 8 bytes of room after them; the bytes past at + 17 are scratch)."""
+    hi = np.int64(np.float64(d) * 1e-8)  # d // 10^8, give or take one: fixed below
     lo = d - hi * 100000000
     if lo < 0:
         hi -= 1
@@ -118,9 +160,10 @@ def _digit_text(d, n, out, at):
     elif lo >= 100000000:
         hi += 1
         lo -= 100000000
-    _pairs(np.uint64(lo), out, at + n, 8)
-    rest = _pairs(np.uint64(hi), out, at + n - 8, n - 9)  # 6 or 8 digits, then the first
-    out[at] = np.uint8(48 + rest)
+    first = hi // 100000000  # 1..9
+    out[at] = np.uint8(48 + first)
+    _store8(out, at + 1, _eight_digits(_U(hi - first * 100000000)))
+    _store8(out, at + 9, _eight_digits(_U(lo)))
 
 
 @njit(cache=True, nogil=True)
@@ -181,9 +224,10 @@ def _decimal(x, bits, pow10):
 
 @njit(cache=True, nogil=True, inline="always")
 def _put_decimal(out, pos, kind, neg, d, e10):
-    """Write what `_decimal` found at out[pos:]; the new position. The digits are written where
-    they end up, the integer part (or the first digit) moved one place left to make room for
-    the point, then the trailing zeros dropped."""
+    """Write what `_decimal` found at out[pos:]; the new position. The 17 digits (15 ones are
+    made 17 with two zeros, dropped below like any trailing zero) are written where they end
+    up, the integer part (or the first digit) moved one place left to make room for the point,
+    then the trailing zeros dropped. Writes up to 8 bytes of scratch past the cell."""
     if kind == _NAN:
         out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110  # nan
         return pos + 3
@@ -204,18 +248,19 @@ def _put_decimal(out, pos, kind, neg, d, e10):
             pos = _put_int(out, pos, d)
         out[pos], out[pos + 1] = 46, 48
         return pos + 2
-    n = kind
+    if kind == 15:
+        d *= 100
     if -4 <= e10 < 0:  # 0.000ddd: the digits go straight to their place
-        out[pos], out[pos + 1], out[pos + 2], out[pos + 3], out[pos + 4] = 48, 46, 48, 48, 48
+        _store8(out, pos, _ZERO_POINT)  # "0.000000", the digits overwrite what is too many
         pos += 1 - e10
-        _digit_text(d, n, out, pos)
-        pos += n
+        _digit_text(d, out, pos)
+        pos += 17
         while out[pos - 1] == 48:  # drop trailing zeros (the first digit is not one)
             pos -= 1
         return pos
-    _digit_text(d, n, out, pos + 1)
-    end = pos + 1 + n
-    if 0 <= e10 < n - 1:  # ddd.ddd (n > e10 + 1: every digit of the integer part is there)
+    _digit_text(d, out, pos + 1)
+    end = pos + 18
+    if 0 <= e10 < 16:  # ddd.ddd (every digit of the integer part is there)
         for i in range(e10 + 1):
             out[pos + i] = out[pos + 1 + i]
         dot = pos + e10 + 1
@@ -243,43 +288,64 @@ def _put_decimal(out, pos, kind, neg, d, e10):
     return _put_int(out, pos, np.int64(e))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _copy(out, pos, src, start, end):
+    """out[pos:pos + n] = src[start:end] (n = end - start), 8 bytes a move; writes up to 7 bytes
+    of scratch past it (and reads past `end` only within src)."""
+    n = end - start
+    if start + n + 8 <= src.shape[0]:
+        for k in range(0, n, 8):
+            _store8(out, pos + k, _load8(src, start + k))
+    else:  # the last row of the text: byte by byte
+        for k in range(n):
+            out[pos + k] = src[start + k]
+    return pos + n
+
+
+_BLOCK = 256  # rows whose digits are found before their text is written
+
+
 @njit(cache=True, nogil=True)
 def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
     """Rows `prefix[starts[i]:ends[i]]` (if any), then the cells in `order` (k >= 0: floats[i, k],
     k < 0: ints[i, -1 - k]), comma separated, each row ending in a newline. Returns the bytes
-    used, or -1 - i for row i holding a float outside the supported range."""
+    used, or -1 - i for row i holding a float outside the supported range. `out` must have 24
+    bytes of room after the text for the 8-byte stores' scratch."""
     n, m = floats.shape
-    # First every float's digits (independent iterations, which the CPU overlaps), then the text.
-    kinds = np.empty((n, m), dtype=np.int8)
-    negs = np.empty((n, m), dtype=np.bool_)
-    ds = np.empty((n, m), dtype=np.int64)
-    es = np.empty((n, m), dtype=np.int16)
+    # A block of rows at a time, first every float's digits (independent iterations, which the
+    # CPU overlaps), then their text; the block's digits stay in the cache between the two.
+    kinds = np.empty((_BLOCK, m), dtype=np.int8)
+    negs = np.empty((_BLOCK, m), dtype=np.bool_)
+    ds = np.empty((_BLOCK, m), dtype=np.int64)
+    es = np.empty((_BLOCK, m), dtype=np.int16)
     bits = floats.view(np.int64)
-    for i in range(n):
-        for j in range(m):
-            kind, neg, d, e10 = _decimal(floats[i, j], bits[i, j], pow10)
-            if kind == _UNSUPPORTED:
-                return -1 - i
-            kinds[i, j], negs[i, j], ds[i, j], es[i, j] = kind, neg, d, e10
     pos = 0
-    for i in range(n):
-        first = True
-        if starts.shape[0]:
-            for j in range(starts[i], ends[i]):
-                out[pos] = prefix[j]
-                pos += 1
-            first = False
-        for k in order:
-            if not first:
-                out[pos] = 44
-                pos += 1
-            first = False
-            if k >= 0:
-                pos = _put_decimal(out, pos, kinds[i, k], negs[i, k], ds[i, k], es[i, k])
-            else:
-                pos = _put_int(out, pos, ints[i, -1 - k])
-        out[pos] = 10
-        pos += 1
+    for b0 in range(0, n, _BLOCK):
+        b1 = min(b0 + _BLOCK, n)
+        for i in range(b0, b1):
+            for j in range(m):
+                kind, neg, d, e10 = _decimal(floats[i, j], bits[i, j], pow10)
+                if kind == _UNSUPPORTED:
+                    return -1 - i
+                r = i - b0
+                kinds[r, j], negs[r, j], ds[r, j], es[r, j] = kind, neg, d, e10
+        for i in range(b0, b1):
+            r = i - b0
+            first = True
+            if starts.shape[0]:
+                pos = _copy(out, pos, prefix, starts[i], ends[i])
+                first = False
+            for k in order:
+                if not first:
+                    out[pos] = 44
+                    pos += 1
+                first = False
+                if k >= 0:
+                    pos = _put_decimal(out, pos, kinds[r, k], negs[r, k], ds[r, k], es[r, k])
+                else:
+                    pos = _put_int(out, pos, ints[i, -1 - k])
+            out[pos] = 10
+            pos += 1
     return pos
 
 
@@ -349,12 +415,13 @@ def row_parts(
 
 
 _MIN_SPLIT = 4096
+_SCRATCH = 24  # bytes past the text the kernel's 8-byte stores may touch
 
 
 def _format(floats, ints, order, prefix, starts, ends):
     n = floats.shape[0]
     verbatim = int((ends - starts).sum()) if starts.size else 0
-    size = verbatim + n * (FLOAT_WIDTH * floats.shape[1] + INT_WIDTH * ints.shape[1] + 1)
+    size = verbatim + n * (FLOAT_WIDTH * floats.shape[1] + INT_WIDTH * ints.shape[1] + 1) + _SCRATCH
     out = np.empty(size, dtype=np.uint8)
     used = _write_rows(out, prefix, starts, ends, floats, ints, order, _POW10)
     if used >= 0:

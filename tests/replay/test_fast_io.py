@@ -6,6 +6,9 @@ careful reader (`read_csv`) and the sequential filter for the estimates.
 
 from __future__ import annotations
 
+import decimal
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -86,6 +89,75 @@ def test_the_text_is_the_same_as_before_and_reads_back():
     cells = _cells(numtext.rows([values]))
     assert cells == list(_WRITTEN_BEFORE.values())
     assert _same_bits(np.array([float(c) for c in cells]), values)
+
+
+def _significant(x: float, n: int) -> str:
+    """x rounded to n significant digits (ties away from zero), by the decimal module."""
+    with decimal.localcontext(decimal.Context(prec=n, rounding=decimal.ROUND_HALF_UP)):
+        return f"{+decimal.Decimal(x):.{n - 1}e}"
+
+
+def _spec_cell(x: float) -> str:
+    """The cell numtext's docstring promises, spelt by the decimal module (not our code): the
+    nearest decimal of 15 significant digits if it reads back to x (tried from 1e-8 up), else
+    of 17; trailing zeros dropped; positional for 1e-4 <= |x| < 1e16, else d.ddde±XX; whole
+    numbers, zeros and non-finite values as repr has them."""
+    if x != x or x in (math.inf, -math.inf) or x == 0.0 or x == math.floor(x):
+        return repr(x)
+    digits = _significant(x, 17)
+    if int(digits.split("e")[1]) >= -8 and float(_significant(x, 15)) == x:
+        digits = _significant(x, 15)
+    mantissa, exponent = digits.split("e")
+    sign, mantissa = ("-", mantissa[1:]) if mantissa.startswith("-") else ("", mantissa)
+    figures, e10 = mantissa.replace(".", "").rstrip("0"), int(exponent)
+    if -4 <= e10 < 0:
+        return f"{sign}0.{'0' * (-e10 - 1)}{figures}"
+    if 0 <= e10 < 16:
+        whole, fraction = figures[: e10 + 1].ljust(e10 + 1, "0"), figures[e10 + 1 :]
+        return f"{sign}{whole}.{fraction or '0'}"
+    point = f"{figures[0]}.{figures[1:]}" if len(figures) > 1 else figures
+    return f"{sign}{point}e{'-' if e10 < 0 else '+'}{abs(e10):02d}"
+
+
+def test_the_text_is_the_documented_spelling_at_every_magnitude():
+    # Every branch (0.0ddd, ddd.ddd, d.ddde-XX, 15 or 17 digits, carries into the next power of
+    # ten) against the spelling made by the decimal module; the kernel writes its digits with
+    # 8-byte stores, so cells of every length in every position of a row are covered. From 1e-6
+    # up, where x * 10^k is one exact product; below, two (a double-double), whose last digit may
+    # be the other neighbour of a near-tie: that text reads back too (tested above), so is kept.
+    rng = np.random.default_rng(21)
+    n = 40_000
+    powers = 10.0 ** rng.integers(-6, 14, n)
+    scale = 10.0 ** rng.integers(0, 9, n)
+    values = np.concatenate(
+        [
+            rng.standard_normal(n) * 10.0 ** rng.integers(-5, 8, n),
+            10.0 ** rng.uniform(-6, 14, n) * rng.choice([-1.0, 1.0], n),
+            np.rint(rng.uniform(-1e4, 1e4, n) * scale) / scale,  # a few decimals
+            np.nextafter(powers, 0.0),
+            np.nextafter(powers, np.inf),
+            powers,
+            [0.1, 0.30000000000000004, 1e-4, 9.999999999999999e-5, 9.999999999999998e13],
+        ]
+    )
+    values = values[np.abs(values) >= 1e-6]
+    values = values[: values.size // 7 * 7].reshape(-1, 7)
+    cells = _cells(numtext.rows([values], workers=2))
+    assert cells == [_spec_cell(float(v)) for v in values.reshape(-1)]
+
+
+def test_verbatim_rows_of_every_length_are_copied_exactly():
+    # Rows copied 8 bytes a move: lengths 0 to 40 at every alignment, up to the text's last byte.
+    rng = np.random.default_rng(4)
+    lengths = rng.integers(0, 41, 5_000)
+    rows = [bytes(rng.integers(33, 127, k, dtype=np.uint8)) for k in lengths]
+    text = b"\n".join(rows)  # no line end after the last row: it ends at the buffer's end
+    buf = np.frombuffer(text, np.uint8)
+    ends = np.cumsum(lengths + 1) - 1
+    starts = ends - lengths
+    cells = np.arange(len(rows), dtype=np.int64)
+    out = numtext.rows([cells], prefix=buf, starts=starts, ends=ends)
+    assert out == b"".join(r + b",%d\n" % i for i, r in enumerate(rows))
 
 
 def test_ints_bools_and_verbatim_prefixes_in_order():
