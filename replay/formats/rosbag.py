@@ -8,6 +8,7 @@ time from their CDR bytes (`ros_cdr`); ROS 1 messages go through rosbags' deseri
 
 from __future__ import annotations
 
+import operator
 import os
 import warnings
 from collections.abc import Iterator
@@ -63,8 +64,10 @@ def _iter_bag(path, topic, mag_topic, samples) -> Iterator[Recording]:
 
     where = bag_path(path)
     try:
-        reader = AnyReader([where], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
-        reader.open()
+        reader = _PlainBag.open(where)
+        if reader is None:
+            reader = AnyReader([where], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+            reader.open()
     except Exception as exc:  # rosbags raises its own error types for corrupt bags
         storage = _mcap_storage(where)
         if storage is not None:
@@ -217,7 +220,7 @@ def _rows(reader, wanted: list) -> Iterator[tuple[object, list]]:
                     "SELECT data FROM messages WHERE topic_id = ? ORDER BY timestamp", (cid,)
                 )
                 while block := rows.fetchmany(_BATCH):
-                    yield conn, _Blobs(data for (data,) in block)
+                    yield conn, _Blobs(map(_FIRST, block))  # C-level: no Python per row
             else:
                 rows = db.execute(
                     f"SELECT topic_id, data FROM messages WHERE topic_id IN ({marks}) "
@@ -232,6 +235,8 @@ def _rows(reader, wanted: list) -> Iterator[tuple[object, list]]:
 
 def _sqlite_storages(reader) -> list | None:
     """The sqlite3 storages of a single uncompressed ROS 2 bag, or None (rosbags reads it)."""
+    if isinstance(reader, _PlainBag):
+        return [reader]
     bags = getattr(reader, "readers", [])
     if len(bags) != 1 or getattr(bags[0], "compression_mode", None) != "":
         return None
@@ -239,6 +244,80 @@ def _sqlite_storages(reader) -> list | None:
     if not storages or not all(getattr(st, "dbconn", None) is not None for st in storages):
         return None
     return list(storages)
+
+
+class _Topic:
+    """What the reading needs of a bag's connection (rosbags' `Connection` has these too)."""
+
+    class ext:  # rosbags' attribute name: the serialization its messages are in
+        serialization_format = "cdr"
+
+    msgcount = 0  # unknown: the rows read are the rows the table holds
+
+    def __init__(self, ident: int, topic: str, msgtype: str) -> None:
+        self.id, self.topic, self.msgtype = ident, topic, msgtype
+
+
+class _PlainBag:
+    """A ROS 2 bag of one uncompressed sqlite3 file whose topics are all CDR, opened with sqlite3
+    alone: its topics from the `topics` table. rosbags' reader counts every topic's messages as
+    it opens a bag (a join over the whole messages table, ~30% of fetching them), which a replay
+    does not need. Anything else (ROS 1, MCAP storage, compression, several files, a file sqlite
+    or the YAML will not take) is left to rosbags (`open` gives None)."""
+
+    def __init__(self, path: Path, connections: list[_Topic]) -> None:
+        self.path, self.connections = path, connections
+
+    @classmethod
+    def open(cls, where: Path) -> _PlainBag | None:
+        import sqlite3
+
+        meta = where / "metadata.yaml"
+        if not where.is_dir() or not meta.is_file():
+            return None
+        try:
+            info = _yaml(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+            files = info.get("relative_file_paths") or []
+            if (
+                info.get("storage_identifier") != "sqlite3"
+                or info.get("compression_mode") not in ("", None)
+                or info.get("compression_format") not in ("", None)
+                or len(files) != 1
+                or not str(files[0]).endswith(".db3")
+            ):
+                return None
+            db3 = where / str(files[0])
+            db = sqlite3.connect(db3.absolute().as_uri() + "?mode=ro", uri=True)
+            try:
+                rows = db.execute(
+                    "SELECT id, name, type, serialization_format FROM topics ORDER BY id"
+                ).fetchall()
+            finally:
+                db.close()
+        except Exception:  # rosbags' reader says what is wrong with it
+            return None
+        if not rows or any(fmt != "cdr" for *_, fmt in rows):
+            return None
+        return cls(db3, [_Topic(int(i), str(name), str(kind)) for i, name, kind, _ in rows])
+
+    def close(self) -> None:
+        pass  # each read opens and closes its own connection
+
+
+def _yaml(text: str):
+    """metadata.yaml as Python objects: PyYAML's C loader where installed, else ruamel's (the
+    one rosbags itself uses)."""
+    try:
+        import yaml
+
+        return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+    except ImportError:
+        from ruamel.yaml import YAML
+
+        return YAML(typ="safe").load(text)
+
+
+_FIRST = operator.itemgetter(0)  # a row's one cell, its data
 
 
 class _Blobs(list):

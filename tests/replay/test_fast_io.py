@@ -405,6 +405,7 @@ def test_a_sqlite_bag_read_in_blocks_matches_rosbags_message_by_message(tmp_path
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
         conns = [c for c in reader.connections if c.topic == "/imu/data_raw"]
         assert rosbag._sqlite_storages(reader) is not None  # the block path is the one tested
+        listed = [(c.topic, c.msgtype) for c in reader.connections]
         msgs = [reader.deserialize(d, c.msgtype) for c, _, d in reader.messages(connections=conns)]
     gyr = np.array(
         [[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in msgs]
@@ -412,7 +413,13 @@ def test_a_sqlite_bag_read_in_blocks_matches_rosbags_message_by_message(tmp_path
     stamps = [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec for m in msgs]
     np.testing.assert_array_equal(fast.gyr, gyr)
     assert fast.meta["t_ns"].tolist() == stamps
-    # And the same recording as through rosbags' message iterator (the path for other bags).
+    # Opened by sqlite alone (rosbags' reader counts every message as it opens a bag).
+    plain = rosbag._PlainBag.open(bag)
+    assert plain is not None
+    assert [(c.topic, c.msgtype) for c in plain.connections] == listed
+    # And the same recording as through rosbags' reader and its message iterator (the path for
+    # other bags).
+    monkeypatch.setattr(rosbag._PlainBag, "open", classmethod(lambda cls, where: None))
     monkeypatch.setattr(rosbag, "_sqlite_storages", lambda reader: None)
     slow = formats.read(bag)
     for name in ("t", "gyr", "acc", "mag"):
