@@ -127,6 +127,12 @@ def world_covariance(quat, attitude_std, attitude_cov=None, world: str = "enu") 
     from estimator import rotation
 
     quat = np.asarray(quat, dtype=np.float64)
+    if attitude_cov is not None and world == "enu":
+        # Mostly every row finite: the covariance itself, no copy (a flat check is ~10x cheaper
+        # than the row by row one, which only a chunk with a non-finite value needs).
+        cov = np.asarray(attitude_cov, dtype=np.float64).reshape(-1, 9)
+        if np.isfinite(quat).all() and np.isfinite(cov).all():
+            return cov
     out = np.full((quat.shape[0], 9), np.nan)
     if attitude_cov is not None:
         cov = np.asarray(attitude_cov, dtype=np.float64)

@@ -110,15 +110,29 @@ class Layout:
         (so straight into the records of an MCAP chunk, without a copy)."""
         n = t_ns.shape[0]
         rows = np.ndarray((n, self.size), np.uint8, buffer=buf, offset=start, strides=(stride, 1))
-        rows[:] = np.frombuffer(self.template, dtype=np.uint8)
-        sec, nsec = np.divmod(np.asarray(t_ns, dtype=np.int64), 1_000_000_000)
-        self._field(buf, start, stride, n, self.stamp, 1, "<i4")[:, 0] = sec
-        self._field(buf, start, stride, n, self.stamp + 4, 1, "<u4")[:, 0] = nsec
+        # A field the same in every message (a covariance) goes into the template once, which
+        # every row copies anyway; only the per-message fields are written row by row.
+        template = None
+        per_row = []
         for name, value in values.items():
             offset, count = self.floats[name]
             value = np.asarray(value, dtype=np.float64)
             if name == "quat":
                 value = _to_ros(value)
+            if value.ndim < 2:
+                if template is None:
+                    template = np.frombuffer(self.template, dtype=np.uint8).copy()
+                same = np.ascontiguousarray(np.broadcast_to(value, (count,)), dtype="<f8")
+                template[offset : offset + 8 * count] = same.view(np.uint8)
+            else:
+                per_row.append((offset, count, value))
+        if template is None:
+            template = np.frombuffer(self.template, dtype=np.uint8)
+        rows[:] = template
+        sec, nsec = np.divmod(np.asarray(t_ns, dtype=np.int64), 1_000_000_000)
+        self._field(buf, start, stride, n, self.stamp, 1, "<i4")[:, 0] = sec
+        self._field(buf, start, stride, n, self.stamp + 4, 1, "<u4")[:, 0] = nsec
+        for offset, count, value in per_row:
             self._field(buf, start, stride, n, offset, count, "<f8")[:] = value
 
     @staticmethod

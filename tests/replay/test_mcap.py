@@ -72,6 +72,31 @@ def test_imu_batch_bytes_equal_rosbags(frame):
     np.testing.assert_array_equal(values["angular_velocity"], w)
 
 
+def test_fields_the_same_in_every_message_are_the_bytes_rosbags_writes():
+    # A (count,) value (a noise covariance) is written into the template once, the (N, count)
+    # ones row by row: the messages are rosbags' serialisation of the same values either way.
+    rng = np.random.default_rng(3)
+    t = np.array([5, 6_000_000_007, 1_700_000_000_123_456_789, 1_700_000_000_123_456_790])
+    q, w, a = (rng.normal(size=(4, k)) for k in (4, 3, 3))
+    oc, gyro_cov, acc_cov = (rng.normal(size=9) for _ in range(3))
+    layout = ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": "imu_link"})
+    values = {
+        "quat": q, "orientation_covariance": oc, "angular_velocity": w,
+        "angular_velocity_covariance": gyro_cov, "linear_acceleration": a,
+        "linear_acceleration_covariance": acc_cov,
+    }  # fmt: skip
+    rows = layout.encode(t, values)
+    for k in range(t.size):
+        msg = imu_msg(int(t[k]), "imu_link", q[k], oc, w[k], a[k])
+        msg.angular_velocity_covariance = gyro_cov
+        msg.linear_acceleration_covariance = acc_cov
+        assert rows[k].tobytes() == bytes(STORE.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+    # The layout's own template is untouched: a batch without those values has zeros there.
+    again = layout.encode(t[:1], {"quat": q[:1]})[0].tobytes()
+    zeros = imu_msg(int(t[0]), "imu_link", q[0], np.zeros(9), np.zeros(3), np.zeros(3))
+    assert again == bytes(STORE.serialize_cdr(zeros, "sensor_msgs/msg/Imu"))
+
+
 def test_magnetic_field_and_tf_bytes_equal_rosbags():
     ns = 12_345_678_901
     m = np.array([[2.0e-5, -1.0e-5, -4.2e-5]])
