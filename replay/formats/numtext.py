@@ -5,13 +5,16 @@ cells a sample, so an hour at 1 kHz took most of a minute. Here a whole chunk of
 into one byte buffer by numba, without the GIL (so it overlaps the filter):
 
 - a float is written with 15 significant digits when those read back to the same float64 (most
-  "round" values: 0.1, 1.5, 1e-05; tried from 1e-8 up), else with 17, which always do; trailing zeros are dropped,
-  positional for 1e-4 <= |x| < 1e16 and `d.ddde-XX` otherwise, like `repr`. The digits come from
-  x * 10^k computed exactly as a double-double (Dekker's product), so the decimal is the nearest
-  one; the 15-digit check is one correctly rounded IEEE division of exact operands. The text may
-  differ from `repr` (which finds the shortest of all), the value never does. `nan`, `inf`,
-  `-inf`, `0.0`, `-0.0` as `repr` writes them; a magnitude outside [1e-30, 1e14) (no IMU sample
-  or estimate has one) makes the kernel report it, and the caller falls back to `repr`.
+  "round" values: 0.1, 1.5, 1e-05; tried from 1e-8 up), else with 17, which always do; trailing
+  zeros are dropped, positional for 1e-4 <= |x| < 1e16 and `d.ddde-XX` otherwise, like `repr`.
+  The digits come from x * 10^k as a double-double (the product and its rounding error, from an
+  FMA), exact for |x| >= 1e-6, so the decimal is the nearest one (ties away from zero); the
+  15-digit check is one correctly rounded IEEE division of exact operands. The 17 digits are
+  written as one digit and two 8-byte stores, each made from its 8 digits by multiplications
+  and shifts (SWAR), not a division a digit. The text may differ from `repr` (which finds the
+  shortest of all), the value never does. `nan`, `inf`, `-inf`, `0.0`, `-0.0` as `repr` writes
+  them; a magnitude outside [1e-30, 1e14) (no IMU sample or estimate has one) makes the kernel
+  report it, and the caller falls back to `repr`.
 - an int64 as its decimal digits;
 - a row may start with bytes copied verbatim (the input row of a CSV log).
 """
