@@ -20,6 +20,11 @@ zstd compressing the output; for all, writing the output's bytes to a file. (For
 estimate cells is left out: no library formats them faster than ours, so it has no floor.) Those CPU-seconds and the filter's, spread perfectly over every core
 (but a single-threaded library call on one), are the least time a replay of that format can take.
 
+With `--stages`, a second table gives CPU-seconds (every thread's, `time.process_time`) per
+stage, each run alone in one thread: reading, the checks, the filter, writing (formatting or
+encoding, compressing, the file), then `replay -o` (threads) and the floor's library calls, on
+one thread; their ratio moves less with the machine's load than the wall-clock one.
+
 With `--ecosystem`, `orient replay LOG -o OUT` runs against what a user would write instead, each
 as a whole process (`_ecosystem.py`: pandas/pyarrow + VQF + `to_csv` on CSV; rosbags' AnyReader +
 VQF + mcap-ros2-support's writer on a ROS 2 bag; mcap's reader + VQF + that writer on MCAP).
@@ -184,6 +189,92 @@ def floor_s(name: str, src: Path, out: Path, filter_s: float, repeat: int) -> fl
     return best
 
 
+def _cpu(job) -> float:
+    """CPU-seconds (every thread of this process) that `job()` takes."""
+    start = time.process_time()
+    job()
+    return time.process_time() - start
+
+
+def floor_cpu(name: str, src: Path, out: Path, filter_cpu: float) -> float:
+    """The floor's steps (see `floor_s`) in CPU-seconds, each on one thread, and the filter's."""
+    import pyarrow.csv as pacsv
+
+    if name == "csv":
+        options = pacsv.ReadOptions(use_threads=False)
+        first = _cpu(lambda: pacsv.read_csv(src, read_options=options))
+        second = 0.0
+    else:
+        first = _cpu(
+            (lambda: decompress_s(mcap_chunks(src))) if name == "mcap" else (lambda: sqlite_s(src))
+        )
+        chunks = mcap_chunks(out)
+        second = _cpu(lambda: compress_s(chunks)) - _cpu(lambda: _decompressed(chunks))
+    return first + max(second, 0.0) + _cpu(lambda: file_write_s(out)) + filter_cpu
+
+
+def _decompressed(chunks) -> list:
+    """The records of `chunks`, decompressed (what `compress_s` does before its timing)."""
+    import zstandard
+
+    return [
+        zstandard.ZstdDecompressor().decompress(c.data, max_output_size=c.uncompressed_size)
+        for c in chunks
+    ]
+
+
+def stage_cpu(src: Path, out: Path, repeat: int) -> dict[str, float]:
+    """CPU-seconds of each stage of a replay of `src` alone (best of `repeat`): read, checks,
+    filter, write (into `out`); then `replay -o` with its threads, and its wall-clock seconds."""
+    from replay import checks
+
+    best: dict[str, float] = {}
+    for _ in range(repeat):
+        took = {}
+        start = time.process_time()
+        chunks = list(formats.iter_read(src, samples=runner.CHUNK))
+        took["read"] = time.process_time() - start
+        start = time.process_time()
+        first, previous = 0, None
+        for c in chunks:
+            checks.check(c, str(src), first_sample=first, previous_t=previous)
+            first, previous = first + len(c), c.t[-1]
+        took["checks"] = time.process_time() - start
+        f = OrientationFilter()
+        start = time.process_time()
+        estimates = [f.update(c.t, c.gyr, c.acc, c.mag) for c in chunks]
+        took["filter"] = time.process_time() - start
+        start = time.process_time()
+        with formats.open_writer(out) as writer:
+            for chunk, est in zip(chunks, estimates, strict=True):
+                writer.write(chunk, est)
+        took["write"] = time.process_time() - start
+        del chunks, estimates
+        start, wall = time.process_time(), time.perf_counter()
+        runner.replay_log(str(src), output=str(out), progress=False)
+        took["replay"] = time.process_time() - start
+        took["replay wall"] = time.perf_counter() - wall
+        best = {k: min(best.get(k, float("inf")), v) for k, v in took.items()}
+    return best
+
+
+def stages_table(rows: list[tuple[str, dict[str, float], float]], n: int) -> Table:
+    """The `--stages` table from (format, `stage_cpu`'s figures, `floor_cpu`) rows."""
+    table = Table(title=f"CPU-seconds per stage, each alone, {n:,} samples")
+    columns = ("format", "read", "checks", "filter", "write", "stages", "replay -o CPU",
+               "replay -o wall s", "floor CPU", "replay / floor (CPU)")  # fmt: skip
+    for col in columns:
+        table.add_column(col, justify="right")
+    for name, cpu, floor in rows:
+        summed = sum(cpu[k] for k in ("read", "checks", "filter", "write"))
+        table.add_row(
+            name, *(f"{cpu[k]:.2f}" for k in ("read", "checks", "filter", "write")),
+            f"{summed:.2f}", f"{cpu['replay']:.2f}", f"{cpu['replay wall']:.2f}", f"{floor:.2f}",
+            f"{cpu['replay'] / floor:.1f}x",
+        )  # fmt: skip
+    return table
+
+
 class _WithoutIndexes:
     """The MCAP writer as it was before its files were complete: no Message Index records after
     the chunks and no data section CRC (everything else the same), to measure what those cost."""
@@ -337,6 +428,10 @@ def main() -> None:
         help="also time writing the estimates MCAP with and without its Message Index records",
     )  # fmt: skip
     parser.add_argument(
+        "--stages", action="store_true",
+        help="also CPU-seconds per stage (read, checks, filter, write) and of the floor's calls",
+    )  # fmt: skip
+    parser.add_argument(
         "--ecosystem",
         metavar="MINUTES,...",
         help="instead: orient replay against the ecosystem's pipelines on logs of these lengths",
@@ -376,6 +471,8 @@ def main() -> None:
     for col in columns:
         table.add_column(col, justify="right")
     table.add_row("filter alone", "", "", f"{filter_s:.2f}", f"{n / filter_s / 1e6:.2f}", "1.00x")
+    stage_rows = []
+    filter_cpu = min(_cpu(lambda: runner.run(rec, progress=False)) for _ in range(3))
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.formats.split(","):
             src = Path(tmp) / {"csv": "log.csv", "mcap": "log.mcap", "rosbag": "bag"}[name]
@@ -410,6 +507,10 @@ def main() -> None:
                 replay_s = min(replay_s, time.perf_counter() - t0)
             with console.status(f"the libraries' floor for {name}"):
                 floor = floor_s(name, src, out, filter_s, args.repeat)
+            if args.stages:
+                with console.status(f"CPU-seconds per stage for {name}"):
+                    cpu = stage_cpu(src, out, args.repeat)
+                    stage_rows.append((name, cpu, floor_cpu(name, src, out, filter_cpu)))
             os.remove(out)
             if name == "mcap" and args.index_cost:
                 with console.status("the MCAP writer with and without message indexes"):
@@ -423,6 +524,9 @@ def main() -> None:
                 f"{floor:.2f}", f"{floor / filter_s:.1f}x", f"[{style}]{over_floor:.1f}x[/{style}]",
             )  # fmt: skip
     console.print(table)
+    stages = stages_table(stage_rows, n) if args.stages else None
+    if stages is not None:
+        console.print(stages)
     if args.index_cost and "mcap" in args.formats.split(","):
         for what, (indexed_s, plain_s) in cost.items():
             console.print(
@@ -439,7 +543,8 @@ def main() -> None:
         f"sqlite's fetch; writing the output's bytes) and the filter, spread over "
         f"{os.cpu_count()} cores"
     )
-    _markdown.write(args.markdown, [f"log: {n:,} samples ({args.minutes:g} min)", table, target])
+    items = [f"log: {n:,} samples ({args.minutes:g} min)", table, target]
+    _markdown.write(args.markdown, items + ([stages] if stages is not None else []))
 
 
 if __name__ == "__main__":
