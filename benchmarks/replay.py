@@ -109,17 +109,17 @@ def mcap_chunks(path: Path):
         return [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
 
 
-def decompress_s(chunks) -> float:
-    """zstd's time to decompress `chunks`, in this thread."""
+def decompress_s(chunks, clock=time.perf_counter) -> float:
+    """zstd's time to decompress `chunks`, in this thread (`clock`: time.process_time for CPU s)."""
     import zstandard
 
-    start = time.perf_counter()
+    start = clock()
     for c in chunks:
         zstandard.ZstdDecompressor().decompress(c.data, max_output_size=c.uncompressed_size)
-    return time.perf_counter() - start
+    return clock() - start
 
 
-def compress_s(chunks) -> float:
+def compress_s(chunks, clock=time.perf_counter) -> float:
     """zstd's time to compress the records of `chunks` again at the replay's level, in this thread."""
     import zstandard
 
@@ -129,23 +129,23 @@ def compress_s(chunks) -> float:
         zstandard.ZstdDecompressor().decompress(c.data, max_output_size=c.uncompressed_size)
         for c in chunks
     ]
-    start = time.perf_counter()
+    start = clock()
     for r in records:
         zstandard.ZstdCompressor(level=ESTIMATES_LEVEL).compress(r)
-    return time.perf_counter() - start
+    return clock() - start
 
 
-def sqlite_s(bag: Path) -> float:
+def sqlite_s(bag: Path, clock=time.perf_counter) -> float:
     """sqlite's time to fetch the bag's rows in stamp order (what any reader of it must do)."""
     import sqlite3
 
     db = sqlite3.connect(next(bag.glob("*.db3")).absolute().as_uri() + "?mode=ro", uri=True)
     try:
-        start = time.perf_counter()
+        start = clock()
         rows = db.execute("SELECT data FROM messages ORDER BY timestamp")
         while rows.fetchmany(4096):
             pass
-        return time.perf_counter() - start
+        return clock() - start
     finally:
         db.close()
 
@@ -162,13 +162,13 @@ def pyarrow_s(path: Path) -> tuple[float, float]:
     return wall, time.perf_counter() - start
 
 
-def file_write_s(out: Path) -> float:
+def file_write_s(out: Path, clock=time.perf_counter) -> float:
     """The time to write the bytes of `out`, already in memory, to a new file beside it."""
     data = out.read_bytes()
     copy = out.with_suffix(".floor")
-    start = time.perf_counter()
+    start = clock()
     copy.write_bytes(data)
-    elapsed = time.perf_counter() - start
+    elapsed = clock() - start
     copy.unlink()
     return elapsed
 
@@ -200,27 +200,14 @@ def floor_cpu(name: str, src: Path, out: Path, filter_cpu: float) -> float:
     """The floor's steps (see `floor_s`) in CPU-seconds, each on one thread, and the filter's."""
     import pyarrow.csv as pacsv
 
+    cpu = time.process_time
     if name == "csv":
         options = pacsv.ReadOptions(use_threads=False)
-        first = _cpu(lambda: pacsv.read_csv(src, read_options=options))
-        second = 0.0
+        first, second = _cpu(lambda: pacsv.read_csv(src, read_options=options)), 0.0
     else:
-        first = _cpu(
-            (lambda: decompress_s(mcap_chunks(src))) if name == "mcap" else (lambda: sqlite_s(src))
-        )
-        chunks = mcap_chunks(out)
-        second = _cpu(lambda: compress_s(chunks)) - _cpu(lambda: _decompressed(chunks))
-    return first + max(second, 0.0) + _cpu(lambda: file_write_s(out)) + filter_cpu
-
-
-def _decompressed(chunks) -> list:
-    """The records of `chunks`, decompressed (what `compress_s` does before its timing)."""
-    import zstandard
-
-    return [
-        zstandard.ZstdDecompressor().decompress(c.data, max_output_size=c.uncompressed_size)
-        for c in chunks
-    ]
+        first = decompress_s(mcap_chunks(src), cpu) if name == "mcap" else sqlite_s(src, cpu)
+        second = compress_s(mcap_chunks(out), cpu)
+    return first + second + file_write_s(out, cpu) + filter_cpu
 
 
 def stage_cpu(src: Path, out: Path, repeat: int) -> dict[str, float]:
