@@ -497,7 +497,8 @@ def main() -> None:
             if args.stages:
                 with console.status(f"CPU-seconds per stage for {name}"):
                     cpu = stage_cpu(src, out, args.repeat)
-                    stage_rows.append((name, cpu, floor_cpu(name, src, out, filter_cpu)))
+                    least = min(floor_cpu(name, src, out, filter_cpu) for _ in range(args.repeat))
+                    stage_rows.append((name, cpu, least))
             os.remove(out)
             if name == "mcap" and args.index_cost:
                 with console.status("the MCAP writer with and without message indexes"):
