@@ -1229,6 +1229,9 @@ def run(p, f, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
         dt = _advance_time(st, t[i])
         dt_int = dt  # the time integrated: none across a gap
         if dt > max_gap:
+            # the 1σ stored at the gap is about the current attitude (q0..q3), not st.quat's
+            # (as of the last block end or chunk end): else it would depend on the chunking
+            _store_q(st, q0, q1, q2, q3)
             _gap(st, p, dt, rec_n)
             flags |= FLAG_GAP
             dt_int = 0.0

@@ -271,6 +271,26 @@ def test_chunks_equal_one_call(with_mag):
     assert np.array_equal(np.concatenate([p.rest for p in parts]), whole.rest)
 
 
+def test_chunks_across_a_gap_equal_one_call():
+    # A gap (> max_gap_s, a FIFO overflow or a stall) resets the 1σ; it must be about the
+    # attitude at the gap whatever the chunking, as the daemon's FIFO bursts and a replay's
+    # chunks differ (the recording must replay to what was published, bit for bit).
+    sig = _signals_for_chunks()
+    t = sig["t"].copy()
+    g = 1000
+    t[g:] += 0.6
+    assert t[g] - t[g - 1] > OrientationFilter().params.max_gap_s
+    whole = OrientationFilter().update(t, sig["gyr"], sig["acc"], sig["mag"])
+    assert whole.gap[g] and whole.gap.sum() == 1
+    for cut in range(g - 12, g + 2):  # the gap mid-block, at a chunk's start or just after
+        f = OrientationFilter()
+        a = f.update(t[:cut], sig["gyr"][:cut], sig["acc"][:cut], sig["mag"][:cut])
+        b = f.update(t[cut:], sig["gyr"][cut:], sig["acc"][cut:], sig["mag"][cut:])
+        for name in ("quat", "attitude_std"):
+            joined = np.concatenate([getattr(a, name), getattr(b, name)])
+            np.testing.assert_array_equal(joined, getattr(whole, name), err_msg=f"cut {cut}")
+
+
 def test_state_save_and_restore_via_json():
     sig = _signals_for_chunks()
     k = 1777
