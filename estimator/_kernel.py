@@ -948,12 +948,7 @@ def _report_disagreement(st, p, ux, uy, ang):
         return
     if ux == 0.0 and uy == 0.0:
         ux = 1.0  # upside down exactly: any horizontal axis
-    cxx = st.tilt_consider[0]
-    cyy = st.tilt_consider[1]
-    cxy = st.tilt_consider[2]
-    if cxx == 0.0 and cyy == 0.0:  # a state saved before the low-passed term: the constant one
-        cxx = tilt_consider_var(p)
-        cyy = cxx
+    cxx, cyy, cxy = _tilt_consider_terms(st, tilt_consider_var(p))
     pu = ux * ux * (st.P[0, 0] + cxx) + 2.0 * ux * uy * (st.P[0, 1] + cxy)
     pu += uy * uy * (st.P[1, 1] + cyy)
     add = ang * ang - pu
@@ -1184,6 +1179,16 @@ def _store_std(st, p):
         st.attitude_std[i] = math.sqrt(max(acc, 0.0))
 
 
+@kernel(inline="always")
+def _tilt_consider_terms(st, c):
+    """The unmodelled accelerometer bias's tilt variance on world x, y as (xx, yy, xy), rad²: the
+    low-pass that follows the motion (st.tilt_consider), or, in a state saved before that term
+    (all zero), the constant c (`tilt_consider_var`). `_store_std` reads the same two cases."""
+    if st.tilt_consider[0] != 0.0 or st.tilt_consider[1] != 0.0:
+        return st.tilt_consider[0], st.tilt_consider[1], st.tilt_consider[2]
+    return c, c, 0.0
+
+
 @kernel
 def tilt_consider_var(p):
     """rad² per world horizontal axis: the tilt error an unestimated accelerometer bias leaves
@@ -1207,9 +1212,7 @@ def _write_cov(out_cov, i, st, cv, ch):
     R Σ_δθ Rᵀ of the local error) plus the unmodelled accelerometer bias's tilt variance cv on x, y
     and, once the heading came from the magnetometer (st.heading_from_mag), its constant error ch on z,
     and an observed tilt disagreement's cover st.relevel_report (`_report_disagreement`)."""
-    cxx, cyy, cxy = cv, cv, 0.0
-    if st.tilt_consider[0] != 0.0 or st.tilt_consider[1] != 0.0:
-        cxx, cyy, cxy = st.tilt_consider[0], st.tilt_consider[1], st.tilt_consider[2]
+    cxx, cyy, cxy = _tilt_consider_terms(st, cv)
     out_cov[i, 0] = st.P[0, 0] + cxx + st.relevel_report[0]
     out_cov[i, 1] = st.P[1, 1] + cyy + st.relevel_report[1]
     out_cov[i, 2] = st.P[2, 2] + ch * st.heading_from_mag
