@@ -166,7 +166,7 @@ def noise_densities(t, x, quiet, block_s: float = 1.0) -> np.ndarray:
     """(3,) unit/√Hz: the spread of consecutive `block_s` means inside quiet stretches (their
     difference / √2, so a slow drift drops out) times √block_s."""
     dt = float(np.median(np.diff(t)))
-    n = max(int(round(block_s / dt)), 1)
+    n = max(round(block_s / dt), 1)
     starts = [s for s in range(0, len(t) - n, n) if quiet[s : s + n].all()]
     means = np.array([x[s : s + n].mean(0) for s in starts])
     consecutive = np.diff(starts) == n
@@ -235,7 +235,7 @@ def synthesise(truth: Truth, s: Sensor, rng, acc_bias=None, t=None, sl=slice(Non
 def _still(truth: Truth, k: int, seconds: float) -> Truth:
     """`seconds` of the truth's sample k held still (the replica's time since boot)."""
     dt = float(np.median(np.diff(truth.t)))
-    n = int(round(seconds / dt))
+    n = round(seconds / dt)
     rep = lambda x: np.repeat(x[k : k + 1], n, axis=0)  # noqa: E731
     return Truth(np.arange(n) * dt, rep(truth.q), np.zeros((n, 3)), rep(truth.acc), rep(truth.mag))
 
@@ -344,7 +344,7 @@ def model(path: Path, seeds=range(16)) -> dict:
         d_sim = np.stack([r[kind]["d"] for r in runs])
         e_sim = np.stack([r[kind]["e"] for r in runs])
         e_ref = np.stack([r["e_ref"] for r in runs])
-        c_model = _smoothed_second_moment(d_sim, max(int(round(rate_ref)), 1))
+        c_model = _smoothed_second_moment(d_sim, max(round(rate_ref), 1))
         corr = float(
             np.sum(e_sim[..., :2] * e_ref[..., :2])
             / math.sqrt(np.sum(e_sim[..., :2] ** 2) * np.sum(e_ref[..., :2] ** 2))
