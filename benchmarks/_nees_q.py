@@ -43,7 +43,7 @@ this one).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -209,8 +209,8 @@ def truth_from(t, q_true, acc_meas, mag_meas, q_ref_enu, quiet) -> Truth:
 @dataclass
 class Sensor:
     """Noise densities (3,) of the gyro (rad/s/√Hz), accelerometer (m/s²/√Hz), the magnetometer's
-    per-sample 1σ (3,) gauss, the gyro bias (3,) rad/s and the accelerometer-bias prior 1σ m/s²,
-    all body FLU."""
+    per-sample 1σ (3,) gauss, the gyro bias (3,) rad/s, constant, or (N, 3) per sample of the
+    truth, and the accelerometer-bias prior 1σ m/s², all body FLU."""
 
     gyr_density: np.ndarray
     acc_density: np.ndarray
@@ -226,7 +226,8 @@ def synthesise(truth: Truth, s: Sensor, rng, acc_bias=None, t=None, sl=slice(Non
     n = len(t)
     dt = float(np.median(np.diff(t)))
     ab = np.zeros(3) if acc_bias is None else acc_bias
-    gyr = truth.gyr[sl] + s.gyr_bias + rng.standard_normal((n, 3)) * s.gyr_density / math.sqrt(dt)
+    gb = s.gyr_bias if s.gyr_bias.ndim == 1 else s.gyr_bias[sl]
+    gyr = truth.gyr[sl] + gb + rng.standard_normal((n, 3)) * s.gyr_density / math.sqrt(dt)
     acc = truth.acc[sl] + ab + rng.standard_normal((n, 3)) * s.acc_density / math.sqrt(dt)
     mag = truth.mag[sl] + rng.standard_normal((n, 3)) * s.mag_std
     return gyr, acc, mag
@@ -240,14 +241,26 @@ def _still(truth: Truth, k: int, seconds: float) -> Truth:
     return Truth(np.arange(n) * dt, rep(truth.q), np.zeros((n, 3)), rep(truth.acc), rep(truth.mag))
 
 
-def run_seed(truth: Truth, sensor: Sensor, params: QParams, boot_s: float, ref_i, seed: int, prior):
-    """One draw: {"causal"/"offline": d (M, 3) ours − replica tilt, e_ours (M, 3) ours' tilt
-    error, sim covariance (M, 3, 3)}, "e_ref": the replica's tilt error (M, 3)."""
+def run_seed(
+    truth: Truth,
+    sensor: Sensor,
+    params: QParams,
+    boot_s: float,
+    ref_i,
+    seed: int,
+    prior: float,
+    acc_bias=None,
+):
+    """One draw on the stamps ref_i: {"causal"/"offline": {"d": (M, 3) ours − replica tilt, "e":
+    (M, 3) ours' tilt error, "cov": ours' covariance (M, 3, 3)}, "e_ref": the replica's tilt
+    error (M, 3)}. The accelerometer bias is drawn from the sensor's prior, or `acc_bias` (3,)."""
     rng = np.random.default_rng(seed)
-    acc_bias = rng.standard_normal(3) * sensor.acc_bias_std
+    drawn = rng.standard_normal(3) * sensor.acc_bias_std
+    acc_bias = drawn if acc_bias is None else np.asarray(acc_bias, float)
     gyr, acc, mag = synthesise(truth, sensor, rng, acc_bias)
     still = _still(truth, 0, boot_s)
-    bg, ba, bm = synthesise(still, sensor, rng, acc_bias)
+    s0 = sensor if sensor.gyr_bias.ndim == 1 else replace(sensor, gyr_bias=sensor.gyr_bias[0])
+    bg, ba, bm = synthesise(still, s0, rng, acc_bias)
     t_all = np.concatenate([still.t - still.t[-1] - (truth.t[1] - truth.t[0]), truth.t])
     q_rep = ned_frd_to_enu_flu(
         q_estimator(
@@ -292,10 +305,26 @@ def _smoothed_second_moment(d: np.ndarray, width: int) -> np.ndarray:
     return (sm / norm).reshape(-1, 2, 2)
 
 
-def model(path: Path, seeds=range(16)) -> dict:
+def px4_bias_track(log: PX4Log, window_s: float = 5.0) -> np.ndarray:
+    """(N, 3) rad/s body FRD: PX4's own gyro-bias estimate (its rates minus the low-passed gyro,
+    a centred `window_s` median) at every IMU sample (held before its first and after its last
+    stamp)."""
+    p = log.params
+    g_lp = lowpass(log.gyr, p.gyr_lp_hz, p.acc_lp_rate_hz, settled=True)
+    b = log.rates - g_lp[log.ref_i]
+    tr = log.t[log.ref_i]
+    half = window_s / 2
+    lo, hi = np.searchsorted(tr, tr - half), np.searchsorted(tr, tr + half)
+    med = np.stack([np.median(b[a:z], axis=0) for a, z in zip(lo, hi, strict=True)])
+    return np.stack([np.interp(log.t, tr, med[:, c]) for c in range(3)], 1)
+
+
+def model(path: Path, seeds=range(16), bias_drift: bool = False) -> dict:
     """Everything the real-log NEES table needs: the replica's validation, the real runs' d and
     covariances, and per (kind, covariance) the observed NEES, the modelled expectation and the
-    observed NEES against the modelled E[d dᵀ]."""
+    observed NEES against the modelled E[d dᵀ]. `bias_drift`: the gyro bias follows PX4's own
+    estimate through the log (`px4_bias_track`) instead of staying at its first value (a variant
+    added after the result, see docs/filter.md)."""
     from benchmarks._nees_ref import _sensor_prior
 
     log = load(path)
@@ -325,7 +354,8 @@ def model(path: Path, seeds=range(16)) -> dict:
         gyr_density=noise_densities(t, gyr, quiet),
         acc_density=noise_densities(t, acc, quiet),
         mag_std=np.std(mag_res[quiet] - np.mean(mag_res[quiet], 0), axis=0),
-        gyr_bias=-b0 * FLIP,  # PX4 adds its estimate to the gyro: the sensor's bias is minus it
+        # PX4 adds its estimate to the gyro: the sensor's bias is minus it
+        gyr_bias=-(px4_bias_track(log) if bias_drift else b0) * FLIP,
         acc_bias_std=prior,
     )
     runs = [run_seed(truth, sensor, log.params, log.boot_s, log.ref_i, s, prior) for s in seeds]
@@ -370,3 +400,95 @@ def model(path: Path, seeds=range(16)) -> dict:
             "sim_nees_vs_truth": sim_self,
         }
     return out
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.3g}" if 0.5 <= v <= 2.0 else f"**{v:.3g}**"
+
+
+def report(path: Path, seeds=range(16), p_plus_sref: dict | None = None) -> str:
+    """The PX4 log's NEES table against PX4's attitude: observed, the model's expectation and
+    their ratio (reported covariance, P alone), the old P + σ_ref figure (`p_plus_sref`:
+    {"causal": x, "offline": y, "sref_deg": s}, from `_nees_ref.real_report`), the observed NEES
+    against the model's E[d dᵀ], the same with the drifting gyro bias, and the model's parts."""
+    res = {False: model(path, seeds), True: model(path, seeds, bias_drift=True)}
+    m = res[False]
+    rep, sen = m["replica"], m["sensor"]
+    per10 = ", ".join(f"{v:.4f}" for v in rep["per10"])
+    out = [
+        f"\nPX4 sample log, tilt NEES per dof against PX4's attitude (its Q estimator), and what it "
+        f"should be: the model (benchmarks/_nees_q.py) runs ours and a replica of the Q estimator "
+        f"on {m['seeds']} synthesised recordings of this log's motion with its noise and biases; "
+        "expected = mean dᵀ Σ⁻¹ d / 2 over the seeds' d = ours − replica, Σ the real run's; "
+        "bold: outside [0.5, 2]. Pre-registered model: the gyro bias constant (PX4's estimate at "
+        "the start). Variant added after that result: the gyro bias following PX4's estimate "
+        "through the log.\n",
+        "| row | causal | offline |",
+        "| --- | --- | --- |",
+    ]
+
+    def row(label, drift, name, key, fmt="{:.3g}"):
+        cells = []
+        for kind in ("causal", "offline"):
+            v = res[drift]["rows"][(kind, name)][key]
+            cells.append(_fmt(v) if fmt == "range" else fmt.format(v))
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+
+    labels = ((False, "constant bias"), (True, "drifting bias"))
+    for name, label in (("reported", "reported covariance"), ("P alone", "P alone")):
+        row(f"{label}: observed", False, name, "observed")
+        for drift, lab in labels:
+            row(f"{label}: expected ({lab})", drift, name, "expected")
+            row(f"{label}: observed / expected ({lab})", drift, name, "ratio", "range")
+    if p_plus_sref:
+        cells = " | ".join(_fmt(p_plus_sref[k]) for k in ("causal", "offline"))
+        out.append(
+            f"| P + the old σ_ref ({p_plus_sref['sref_deg']:.3f}° per axis, quiet): observed | "
+            f"{cells} |"
+        )
+    for drift, lab in labels:
+        row(
+            f"observed against the model's E[d dᵀ] ({lab})",
+            drift,
+            "model",
+            "observed_vs_model",
+            "range",
+        )
+    row("d RMS per axis °: real", False, "model", "d_rms_real_deg", "{:.3f}")
+    for drift, lab in labels:
+        row(f"d RMS per axis °: model ({lab})", drift, "model", "d_rms_sim_deg", "{:.3f}")
+    row(
+        "model: ours' error RMS per axis ° (constant bias)",
+        False,
+        "model",
+        "e_rms_sim_deg",
+        "{:.3f}",
+    )
+    row(
+        "model: correlation of ours' and the replica's errors",
+        False,
+        "model",
+        "corr_ours_ref",
+        "{:.2f}",
+    )
+    row(
+        "model: ours' NEES against the model's truth (reported Σ)",
+        False,
+        "model",
+        "sim_nees_vs_truth",
+        "{:.2f}",
+    )
+    out.append(
+        f"\nThe model's parts: the replica against the log's `vehicle_attitude` ({rep['n']} stamps, "
+        f"from PX4's state at its first): tilt RMS {rep['rms']:.4f}°, p95 {rep['p95']:.4f}°, max "
+        f"{rep['max']:.3f}°, per 10 s {per10}; yaw RMS {rep['yaw_rms']:.3f}°. The replica's own "
+        f"tilt error in the model: RMS {m['e_ref_rms_deg']:.3f}° per axis (its quiet figure on "
+        "the real log was the old σ_ref). Noise densities (quiet 1 s means): gyro "
+        + " / ".join(f"{math.degrees(v):.4f}" for v in sen.gyr_density)
+        + " °/s/√Hz, accelerometer "
+        + " / ".join(f"{1e3 * v:.2f}" for v in sen.acc_density)
+        + " mm/s²/√Hz; gyro bias "
+        + " / ".join(f"{math.degrees(v):.3f}" for v in sen.gyr_bias)
+        + f" °/s; accelerometer-bias prior {m['prior']:.4f} m/s² per axis."
+    )
+    return "\n".join(out)

@@ -185,7 +185,9 @@ def broad_report(data: str | None, ref_std_deg: float) -> str:
     return "\n".join(out)
 
 
-def real_report(data: str | None) -> str:
+def real_report(data: str | None, q_seeds: int = 16) -> str:
+    """The real logs' NEES table; for the PX4 log also `benchmarks/_nees_q.py`'s model of what the
+    NEES against its reference should be (`q_seeds` synthesised recordings; 0: left out)."""
     from benchmarks import real_logs as rl
 
     d = Path(data) if data else rl.DEFAULT_DIR
@@ -201,7 +203,7 @@ def real_report(data: str | None) -> str:
         "| log | prior m/s² | reference | filter | samples | NEES/dof | median | beyond 3σ | err>10° & 1σ<3° | worst: error ° (1σ °) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    results = {}
+    results, sref = {}, {}
     for fname, loader in rl.LOADERS.items():
         path = d / fname
         if not path.exists():
@@ -246,11 +248,19 @@ def real_report(data: str | None) -> str:
                 )
                 if ref_name == "PX4 attitude":
                     sr = stats(phi0, est0.attitude_cov[sel], 2, ref_var)
+                    if log.name == "px4_sample":
+                        sref[kind] = sr["mean"]
+                        sref["sref_deg"] = math.degrees(math.sqrt(ref_var))
                     out.append(
                         f"{head}, P + σ_ref ({math.degrees(math.sqrt(ref_var)):.3f}° per axis) "
                         f"| {kind} | {sr['n']} | {_within(sr['mean'])} | {sr['median']:.2f} | "
                         f"{100 * sr['beyond3']:.1f} % | {sr['bad']} | |"
                     )
+    px4 = d / "px4_sample.ulg"
+    if q_seeds and px4.exists():
+        from benchmarks import _nees_q
+
+        out.append(_nees_q.report(px4, range(q_seeds), sref or None))
     return "\n".join(out)
 
 

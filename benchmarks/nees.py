@@ -6,7 +6,9 @@ dof), and its mean over the seeds (the sensor's constant errors are drawn per se
 one draw of them); expectation 1. `python benchmarks/nees.py [--seeds 0 1 2 3] [--duration 60]`.
 
 BROAD (`--broad [DIR]`, optical truth) and the real logs (`--real [DIR]`, PX4's own attitude or
-the accelerometer's vertical in quiet stretches): see `benchmarks/_nees_ref.py`.
+the accelerometer's vertical in quiet stretches): see `benchmarks/_nees_ref.py`; what the NEES
+against PX4's attitude should be (a replica of its Q estimator run with ours on synthesised
+recordings of the log, `--real-seeds`): `benchmarks/_nees_q.py`.
 """
 
 from __future__ import annotations
@@ -57,6 +59,12 @@ def main() -> None:
         "the second figure (default 0.5°)",
     )
     args.add_argument(
+        "--real-seeds",
+        type=int,
+        default=16,
+        help="--real: synthesised recordings of the PX4 log for the model of its NEES (0: none)",
+    )
+    args.add_argument(
         "--sweep-acc-bias",
         type=float,
         nargs="+",
@@ -76,7 +84,7 @@ def main() -> None:
         if a.broad is not None:
             print(_nees_ref.broad_report(a.broad or None, a.ref_std_deg))
         if a.real is not None:
-            print(_nees_ref.real_report(a.real or None))
+            print(_nees_ref.real_report(a.real or None, a.real_seeds))
         return
     print("| scenario | seed | 9D causal | 9D smoother | 6D tilt causal | 6D tilt smoother |")
     print("| --- | --- | --- | --- | --- | --- |")
