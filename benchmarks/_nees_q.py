@@ -391,6 +391,15 @@ def model(path: Path, seeds=range(16), bias_drift: bool = False) -> dict:
                 "ratio": observed / expected,
             }
         d_real = real[(kind, "reported")][0]
+        t_ref = t[log.ref_i] - t[log.ref_i[0]]
+        out["segments"] = [a for a in range(0, int(t_ref[-1]) + 1, 5)]
+        out[("per5", kind)] = [
+            (
+                np.degrees(np.sqrt(np.mean(d_real[k, :2] ** 2, axis=0))),
+                np.degrees(np.sqrt(np.mean(d_sim[:, k, :2] ** 2, axis=(0, 1)))),
+            )
+            for k in ((t_ref >= a) & (t_ref < a + 5) for a in out["segments"])
+        ]
         out["rows"][(kind, "model")] = {
             "observed_vs_model": float(np.mean(_nees(d_real, c_model))),
             "d_rms_real_deg": float(np.degrees(np.sqrt(np.mean(d_real[:, :2] ** 2)))),
@@ -403,7 +412,7 @@ def model(path: Path, seeds=range(16), bias_drift: bool = False) -> dict:
 
 
 def _fmt(v: float) -> str:
-    return f"{v:.3g}" if 0.5 <= v <= 2.0 else f"**{v:.3g}**"
+    return f"{v:#.3g}" if 0.5 <= v <= 2.0 else f"**{v:#.3g}**"
 
 
 def report(path: Path, seeds=range(16), p_plus_sref: dict | None = None) -> str:
@@ -427,7 +436,7 @@ def report(path: Path, seeds=range(16), p_plus_sref: dict | None = None) -> str:
         "| --- | --- | --- |",
     ]
 
-    def row(label, drift, name, key, fmt="{:.3g}"):
+    def row(label, drift, name, key, fmt="{:#.3g}"):
         cells = []
         for kind in ("causal", "offline"):
             v = res[drift]["rows"][(kind, name)][key]
@@ -478,6 +487,17 @@ def report(path: Path, seeds=range(16), p_plus_sref: dict | None = None) -> str:
         "sim_nees_vs_truth",
         "{:.2f}",
     )
+    out += [
+        "\nWhere d differs: RMS of d per axis (x / y, °) per 5 s of the log, real and modelled "
+        "(constant bias / drifting bias), causal:\n",
+        "| from s | real | model, constant bias | model, drifting bias |",
+        "| --- | --- | --- | --- |",
+    ]
+    for j, a in enumerate(m["segments"]):
+        real_d, sim_c = m[("per5", "causal")][j]
+        sim_d = res[True][("per5", "causal")][j][1]
+        xy = lambda v: f"{v[0]:.3f} / {v[1]:.3f}"  # noqa: E731
+        out.append(f"| {a} | {xy(real_d)} | {xy(sim_c)} | {xy(sim_d)} |")
     out.append(
         f"\nThe model's parts: the replica against the log's `vehicle_attitude` ({rep['n']} stamps, "
         f"from PX4's state at its first): tilt RMS {rep['rms']:.4f}°, p95 {rep['p95']:.4f}°, max "
