@@ -156,3 +156,22 @@ def test_a_shared_accelerometer_bias_cancels_in_ours_minus_the_replica():
         assert np.median(e) == pytest.approx(tilt, rel=0.2)
         assert np.median(d) < 0.1 * tilt
     assert np.median(np.degrees(np.linalg.norm(r["e_ref"], axis=1))) == pytest.approx(tilt, rel=0.2)
+
+
+@needs_log
+def test_the_report_gives_observed_expected_and_their_ratio():
+    """`nees.py --real`'s PX4 table (2 seeds here): every row, the ratio the quotient of the
+    observed and expected cells."""
+    from benchmarks import _markdown
+
+    text = NQ.report(PX4, range(2))
+    table = next(t for t in _markdown.parse(text) if t.columns == ["row", "causal", "offline"])
+    rows = {r[0]: r[1:] for r in table.rows}
+    num = lambda s: float(s.strip("*"))  # noqa: E731
+    for cov in ("reported covariance", "P alone"):
+        for lab in ("constant bias", "drifting bias"):
+            for j in range(2):
+                obs = num(rows[f"{cov}: observed"][j])
+                exp = num(rows[f"{cov}: expected ({lab})"][j])
+                ratio = num(rows[f"{cov}: observed / expected ({lab})"][j])
+                assert ratio == pytest.approx(obs / exp, rel=0.02)
