@@ -15,8 +15,10 @@ FRD, world NED, quaternion [w, x, y, z] body to world):
 - a correction rate `corr` (body frame, rad/s): the magnetometer's heading error about the world's
   z (the field's world image's atan2(y, x) minus the declination), weight ATT_W_MAG, times up to 10
   above 50 °/s of spin; plus the accelerometer's: (world down seen in the body) × (a − a_pos)/|…|,
-  weight ATT_W_ACC (a_pos: the acceleration from a GPS velocity with ATT_ACC_COMP; none in this
-  log, whose position estimate never has a valid horizontal velocity);
+  weight ATT_W_ACC (a_pos: with ATT_ACC_COMP, the change of the GPS velocity between its last two
+  fixes over their interval, turned into the body with the attitude of the sample the new fix
+  arrives at and held until the next; none in this log, whose position estimate never has a
+  valid horizontal velocity);
 - below 0.175 rad/s of spin the gyro-bias estimate integrates the correction, gain ATT_W_GYRO_BIAS,
   each axis clipped to ±ATT_BIAS_MAX;
 - the quaternion is integrated with (gyro + bias + corr), q += ½ q ⊗ (0, ω) dt, and normalised;
@@ -44,6 +46,7 @@ class QParams:
     w_gyro_bias: float = 0.1  # ATT_W_GYRO_BIAS
     bias_max: float = 0.05  # ATT_BIAS_MAX, rad/s
     mag_decl: float = 0.0  # ATT_MAG_DECL, rad
+    acc_comp: bool = True  # ATT_ACC_COMP: subtract the GPS velocity's acceleration
     acc_lp_hz: float = 30.0  # the firmware's accelerometer low-pass (0: none)
     gyr_lp_hz: float = 30.0  # and the gyro's
     acc_lp_rate_hz: float = 250.0  # the rate it was designed for
@@ -58,11 +61,12 @@ class QParams:
             w_gyro_bias=float(p.get("ATT_W_GYRO_BIAS", d.w_gyro_bias)),
             bias_max=float(p.get("ATT_BIAS_MAX", d.bias_max)),
             mag_decl=math.radians(float(p.get("ATT_MAG_DECL", 0.0))),
+            acc_comp=bool(p.get("ATT_ACC_COMP", 1)),
         )
 
 
 @numba.njit(cache=True)
-def _run(dt, gyr, acc, mag, w_acc, w_mag, w_b, b_max, decl, sign, q0, b0):  # pragma: no cover
+def _run(dt, gyr, acc, mag, vel, vel_t, w_acc, w_mag, w_b, b_max, decl, sign, q0, b0):
     n = gyr.shape[0]
     out = np.empty((n, 4))
     bias_out = np.empty((n, 3))
@@ -101,6 +105,9 @@ def _run(dt, gyr, acc, mag, w_acc, w_mag, w_b, b_max, decl, sign, q0, b0):  # pr
         qw, qx, qy, qz = q0[0], q0[1], q0[2], q0[3]
     out[0] = (qw, qx, qy, qz)
     bias_out[0] = (bx, by, bz)
+    px = py = pz = 0.0  # the acceleration from the GPS velocity, body frame (held between fixes)
+    vx0 = vy0 = vz0 = 0.0
+    v_t0 = 0.0
     for t in range(1, n):
         h = dt[t]
         gx, gy, gz = gyr[t, 0], gyr[t, 1], gyr[t, 2]
@@ -124,8 +131,24 @@ def _run(dt, gyr, acc, mag, w_acc, w_mag, w_b, b_max, decl, sign, q0, b0):  # pr
         gain = w_mag * (min(spin / 0.873, 10.0) if spin > 0.873 else 1.0)
         # world (0, 0, -err) in the body frame: the third row of the matrix, times -err
         cx, cy, cz = -err * r20 * gain, -err * r21 * gain, -err * r22 * gain
-        # accelerometer: world down seen in the body, crossed with the measured direction
-        ax, ay, az = acc[t, 0], acc[t, 1], acc[t, 2]
+        # a new GPS velocity: its change since the previous one, into the body with this q
+        if not (vel[t, 0] == vel[t, 0]):  # NaN: none valid and recent, compensation off
+            px = py = pz = vx0 = vy0 = vz0 = v_t0 = 0.0
+        elif vel_t[t] != v_t0:
+            if v_t0 != 0.0:
+                h_v = vel_t[t] - v_t0
+                wx_, wy_, wz_ = (
+                    (vel[t, 0] - vx0) / h_v,
+                    (vel[t, 1] - vy0) / h_v,
+                    (vel[t, 2] - vz0) / h_v,
+                )
+                px = r00 * wx_ + r10 * wy_ + r20 * wz_
+                py = r01 * wx_ + r11 * wy_ + r21 * wz_
+                pz = r02 * wx_ + r12 * wy_ + r22 * wz_
+            vx0, vy0, vz0, v_t0 = vel[t, 0], vel[t, 1], vel[t, 2], vel_t[t]
+        # accelerometer: world down seen in the body, crossed with the measured direction less
+        # the GPS acceleration
+        ax, ay, az = acc[t, 0] - px, acc[t, 1] - py, acc[t, 2] - pz
         an = math.sqrt(ax * ax + ay * ay + az * az)
         ax, ay, az = ax / an, ay / an, az / an
         cx += sign * w_acc * (r21 * az - r22 * ay)
@@ -170,13 +193,17 @@ def q_estimator(
     mag: np.ndarray | None,
     p: QParams = QParams(),
     *,
+    vel: np.ndarray | None = None,
+    vel_t: np.ndarray | None = None,
     q0: np.ndarray | None = None,
     bias0: np.ndarray | None = None,
     _acc_sign: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The Q estimator's attitude (N, 4; body FRD to NED, w first) and its gyro-bias estimate (N,
     3, rad/s, added to the low-passed gyro) on t (N,) s, gyr (N, 3) rad/s, acc (N, 3) m/s², mag (N, 3) any
-    unit (None: no magnetometer, weight 0), all in the body FRD frame. q0, bias0: the state at the
+    unit (None: no magnetometer, weight 0), all in the body FRD frame. vel (N, 3) m/s NED, vel_t
+    (N,) s: with ATT_ACC_COMP, the latest GPS velocity at each sample and its stamp (NaN rows: none
+    valid and recent, as PX4's eph < 5 m and 20 ms checks would say; default: none). q0, bias0: the state at the
     first sample (an estimator that had run before; default: initialised from the first sample's
     accelerometer and magnetometer, bias 0; with q0 the low-passes start settled too). `_acc_sign` −1 flips the
     accelerometer correction (a plainly wrong replica, for the tests)."""
@@ -190,11 +217,15 @@ def q_estimator(
     settled = q0 is not None
     a = lowpass(np.asarray(acc, float), p.acc_lp_hz, p.acc_lp_rate_hz, settled)
     g = lowpass(np.asarray(gyr, float), p.gyr_lp_hz, p.acc_lp_rate_hz, settled)
+    if vel is None or not p.acc_comp:
+        vel, vel_t = np.full((len(t), 3), np.nan), np.zeros(len(t))
     return _run(
         dt,
         np.ascontiguousarray(g),
         np.ascontiguousarray(a),
         np.ascontiguousarray(mag, dtype=float),
+        np.ascontiguousarray(vel, dtype=float),
+        np.ascontiguousarray(vel_t, dtype=float),
         p.w_acc,
         w_mag,
         p.w_gyro_bias,

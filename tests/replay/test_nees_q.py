@@ -175,3 +175,32 @@ def test_the_report_gives_observed_expected_and_their_ratio():
                 exp = num(rows[f"{cov}: expected ({lab})"][j])
                 ratio = num(rows[f"{cov}: observed / expected ({lab})"][j])
                 assert ratio == pytest.approx(obs / exp, rel=0.02)
+
+
+@pytest.mark.parametrize("compensated", [False, True])
+def test_acceleration_compensation_from_a_gps_velocity(compensated):
+    """A level sensor heading north accelerating at 1 m/s² north (specific force (1, 0, −g) in
+    FRD), GPS velocity at 5 Hz: uncompensated the replica leans onto the tilted specific force,
+    atan(1/g) = 5.8° (after 60 s, 12 of its 5 s time constants); with ATT_ACC_COMP and the
+    velocity it stays level."""
+    dt, n = 0.004, 15000
+    t = np.arange(n) * dt
+    acc = np.tile([1.0, 0.0, -G], (n, 1))
+    fix_t = np.floor(t / 0.2) * 0.2  # the latest 5 Hz fix's stamp at each sample
+    vel = np.c_[fix_t, np.zeros(n), np.zeros(n)]  # v = a t at the fix
+    q, _ = q_estimator(
+        t,
+        np.zeros((n, 3)),
+        acc,
+        np.tile([0.2, 0.0, 0.4], (n, 1)),
+        QParams(acc_comp=compensated),
+        vel=vel,
+        vel_t=fix_t,
+        q0=np.array([1.0, 0, 0, 0]),
+    )
+    x, y = q[-1, 1], q[-1, 2]
+    tilt = math.degrees(math.acos(1 - 2 * (x * x + y * y)))
+    if compensated:
+        assert tilt < 0.05
+    else:
+        assert tilt == pytest.approx(math.degrees(math.atan(1 / G)), rel=0.02)
