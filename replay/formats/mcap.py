@@ -321,7 +321,8 @@ class McapWriter(RosMessages):
     `chunk_bytes`, and `flush` ends the chunk under way, so a file cut short loses only what came
     after the last flush. `frame_id`, `world`, `gyro_cov`, `acc_cov`, `tf`, `mounting`: as
     `RosMessages`'s (with a mounting, the mounting is `/tf_static`'s one message, before the
-    first sample).
+    first sample). `workers`, `defer`: `mcap_bulk.BulkWriter`'s (chunks compressed, and with
+    `defer` laid out, in that many threads).
     """
 
     def __init__(
@@ -332,13 +333,14 @@ class McapWriter(RosMessages):
         level: int = 1,
         workers: int = 0,
         durable: bool = True,
+        defer: bool = False,
         **frames,
     ) -> None:
         super().__init__(**frames)  # frame_id, world, gyro_cov, acc_cov, tf, mounting
         self.path = os.fspath(path)
         self._writer = mcap_bulk.BulkWriter(
             self.path, "ros2", "orient-imu", chunk_bytes, compression=compression, level=level,
-            workers=workers, durable=durable,
+            workers=workers, durable=durable, defer=defer,
         )  # fmt: skip
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
@@ -408,6 +410,11 @@ class McapWriter(RosMessages):
         `durable=False`): all written so far is readable."""
         self._writer.sync()
 
+    def end_chunk(self) -> None:
+        """End the chunk under way without waiting for it: chunks still being compressed are
+        written, in order, as they finish (by the next call, `flush` or `close` at the latest)."""
+        self._writer.flush_chunk()
+
     def close(self) -> None:
         self._writer.finish()
 
@@ -456,6 +463,9 @@ class EstimatesMcapWriter:
             world=world,
             tf=tf,
             durable=False,
+            # the chunks' records laid out in the compressing threads: the arrays of a chunk of
+            # the replay are not changed after it is written (the runner makes new ones)
+            defer=True,
         )  # opened now: a place we cannot write is said before any work
         self._noise = noise
         self._noise_set = False
@@ -477,7 +487,7 @@ class EstimatesMcapWriter:
             getattr(estimate, "attitude_cov", None),  # the full world covariance, if given
             estimate.gyro_bias,
         )  # fmt: skip
-        self._writer.flush()
+        self._writer.end_chunk()
 
     def close(self) -> None:
         self._writer.close()
@@ -705,7 +715,8 @@ def decode_batch(
         payloads = [row.tobytes() for row in payloads]
     if payloads:
         layout = ros_cdr.layout_of(typename, payloads[0])
-        if layout is not None and min(map(len, payloads)) == max(map(len, payloads)) == layout.size:
+        # every payload the layout's size: one pass over the lengths, in C (min and max: two)
+        if layout is not None and list(map(len, payloads)).count(layout.size) == len(payloads):
             rows = np.frombuffer(b"".join(payloads), dtype=np.uint8).reshape(-1, layout.size)
             return layout.decode(rows, fields)
     t, values = _decode_slow(typename, payloads)

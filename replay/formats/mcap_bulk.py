@@ -100,6 +100,55 @@ def _message_heads(out, record, channel, first_sequence, log_time):
         _put_le(out, p + 23, stamp, 8)
 
 
+class _Batch:
+    """Message records of one channel, `lo:hi` of a batch given to the writer: their heads
+    (sequence numbers from `sequence`, stamps `log_time`) and `size` bytes of data each, laid
+    out by `fill(buf, start, stride, lo, hi)`."""
+
+    __slots__ = ("channel", "fill", "hi", "lo", "log_time", "nbytes", "sequence", "size")
+
+    def __init__(self, channel, sequence, log_time, size, fill, lo, hi) -> None:
+        self.channel, self.sequence, self.log_time, self.size = channel, sequence, log_time, size
+        self.fill, self.lo, self.hi = fill, lo, hi
+        self.nbytes = (hi - lo) * (_MESSAGE_HEAD + size)
+
+    def build_into(self, out: np.ndarray) -> None:
+        """The records into `out`, flat uint8 of `nbytes`."""
+        record = _MESSAGE_HEAD + self.size
+        _message_heads(out, record, self.channel, self.sequence, self.log_time)
+        self.fill(out, _MESSAGE_HEAD, record, self.lo, self.hi)
+
+    def built(self) -> np.ndarray:
+        out = np.empty(self.nbytes, dtype=np.uint8)
+        self.build_into(out)
+        return out
+
+
+def _no_data(buf, start, stride, lo, hi) -> None:
+    """A `_Batch` fill that leaves the data to the caller."""
+
+
+def _joined(pieces: list, size: int) -> np.ndarray:
+    """A chunk's records as one flat uint8 array of `size` bytes, building the `_Batch`es."""
+    if len(pieces) == 1 and isinstance(pieces[0], np.ndarray):
+        return pieces[0]
+    out = np.empty(size, dtype=np.uint8)
+    at = 0
+    for piece in pieces:
+        n = piece.nbytes if isinstance(piece, _Batch) else piece.size
+        if isinstance(piece, _Batch):
+            piece.build_into(out[at : at + n])
+        else:
+            out[at : at + n] = piece
+        at += n
+    return out
+
+
+def _build_and_pack(compression: str, level: int, pieces: list, size: int) -> tuple[bytes, int]:
+    """`_pack` of the chunk made of `pieces` (in a pool thread: built there when deferred)."""
+    return _pack(compression, level, _joined(pieces, size))
+
+
 def _records(*items) -> bytes:
     builder = RecordBuilder()
     for item in items:
@@ -120,9 +169,14 @@ class BulkWriter:
         level: int = 1,
         workers: int = 0,
         durable: bool = True,
+        defer: bool = False,
     ):
         """`durable`: `sync` and `finish` fsync the file (a recording survives a power cut); else
-        they only hand the bytes to the OS, which a crash of this process does not lose."""
+        they only hand the bytes to the OS, which a crash of this process does not lose.
+        `defer` (with `workers`): a chunk's records are laid out in the pool thread that
+        compresses it, not in the caller's, so building chunk N+1 overlaps compressing chunk N
+        (NumPy's copies and the kernels release the GIL); the arrays given to `add_messages` and
+        `add_encoded` must then stay unchanged until the chunk is written (`sync`, `finish`)."""
         if compression not in COMPRESSIONS:
             raise ValueError(
                 f"MCAP chunk compression must be one of {COMPRESSIONS}, got {compression!r}"
@@ -130,6 +184,7 @@ class BulkWriter:
         self._compression = compression
         self._level = level  # zstd's: 1 is its fast default, negative levels faster still
         self._workers = workers  # threads compressing chunks (0: in the caller's thread)
+        self._defer = bool(defer and workers)
         self._durable = durable
         self._inflight: collections.deque = collections.deque()
         self._file = open(path, "wb")  # closed in finish()
@@ -140,7 +195,8 @@ class BulkWriter:
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
-        self._pending: list[bytes] = []
+        # the pending chunk's records: built uint8 arrays, or `_Batch`es built with the chunk
+        self._pending: list = []
         self._pending_bytes = 0
         self._pending_times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
         # (channel, log times, offset of the first record in the chunk, record size) per batch
@@ -207,13 +263,14 @@ class BulkWriter:
             # batch of records, compressed as they are, without joining pieces.
             room = max(1, (self._chunk_bytes - self._pending_bytes) // record)
             stop = min(start + room, n)
-            buf = self._message_records(channel_id, log_time[start:stop], size)
-            fill(buf, _MESSAGE_HEAD, record, start, stop)
+            seq = self._sequence[channel_id]
+            self._sequence[channel_id] = seq + (stop - start)
+            batch = _Batch(channel_id, seq, log_time[start:stop], size, fill, start, stop)
+            self._pending.append(batch if self._defer else batch.built())
             self._pending_index.append(
                 (channel_id, log_time[start:stop], self._pending_bytes, record)
             )
-            self._pending.append(buf)
-            self._pending_bytes += buf.size
+            self._pending_bytes += batch.nbytes
             self._pending_times[0] = min(self._pending_times[0], int(log_time[start:stop].min()))
             self._pending_times[1] = max(self._pending_times[1], int(log_time[start:stop].max()))
             if self._pending_bytes + record > self._chunk_bytes:
@@ -223,12 +280,9 @@ class BulkWriter:
 
     def _message_records(self, channel_id: int, log_time: np.ndarray, size: int) -> np.ndarray:
         """Message records with their heads filled, as flat uint8; the data is the caller's."""
-        n = log_time.shape[0]
-        out = np.empty(n * (_MESSAGE_HEAD + size), dtype=np.uint8)
         seq = self._sequence[channel_id]
-        _message_heads(out, _MESSAGE_HEAD + size, channel_id, seq, log_time)
-        self._sequence[channel_id] = seq + n
-        return out
+        self._sequence[channel_id] = seq + log_time.shape[0]
+        return _Batch(channel_id, seq, log_time, size, _no_data, 0, log_time.shape[0]).built()
 
     def flush_chunk(self) -> None:
         """Make what is pending one compressed chunk (a reader can stop after any chunk). With
@@ -236,17 +290,19 @@ class BulkWriter:
         finish; `sync` and `finish` wait for them all."""
         if not self._pending:
             return
-        data = self._pending[0] if len(self._pending) == 1 else np.concatenate(self._pending)
+        pieces, size = self._pending, self._pending_bytes
         start, end = self._pending_times
         index = self._message_indexes()
         self._pending, self._pending_bytes = [], 0
         self._pending_times = [np.iinfo(np.int64).max, np.iinfo(np.int64).min]
         if not self._workers:
-            packed = _pack(self._compression, self._level, data)
-            self._emit(*packed, data.size, start, end, index)
+            packed = _pack(self._compression, self._level, _joined(pieces, size))
+            self._emit(*packed, size, start, end, index)
             return
-        job = pool("mcap-chunks", self._workers).submit(_pack, self._compression, self._level, data)
-        self._inflight.append((job, data.size, start, end, index))
+        job = pool("mcap-chunks", self._workers).submit(
+            _build_and_pack, self._compression, self._level, pieces, size
+        )
+        self._inflight.append((job, size, start, end, index))
         while self._inflight and (
             self._inflight[0][0].done() or len(self._inflight) > 2 * self._workers
         ):

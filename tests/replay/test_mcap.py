@@ -340,3 +340,56 @@ def test_message_records_are_the_mcap_librarys_bytes(tmp_path):
         ).write(builder)  # fmt: skip
         assert records[i].tobytes() == builder.end()
     writer.finish()
+
+
+def test_a_threaded_replay_output_decodes_in_mcap_ros2_to_the_log_and_the_filter(
+    tmp_path, monkeypatch
+):
+    """`orient replay -o x.mcap` lays its chunks' records out in the compressing threads and does
+    not wait for a chunk at each step of the replay; its file must still be the log and the
+    filter's estimate, message for message, as mcap_ros2 decodes it through mcap's indexed reader
+    (CRCs checked) and mcap's stream reader (Data End CRC checked) finds it, sequence numbers
+    counting up per channel. Truth: the recording itself, and the filter run on it in memory."""
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    from replay import formats, runner
+
+    rec = synthetic.generate("slow-rotation", seed=5, duration_s=12, rate_hz=1000)
+    log, out = tmp_path / "log.mcap", tmp_path / "out.mcap"
+    formats.write(log, rec)
+    monkeypatch.setattr(runner, "CHUNK", 1500)  # replay chunks across the file's 1 MiB chunks
+    runner.replay_log(str(log), output=str(out), progress=False)
+    whole = runner.run(formats.read(log), progress=False).estimate
+    with open(out, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) > 10  # many chunks, in several threads
+
+    raw = decoded(out, mcap.RAW)
+    est = decoded(out, mcap.ESTIMATE)
+    tf = decoded(out, mcap.TF)
+    assert len(raw) == len(est) == len(tf) == len(rec)
+
+    def xyz(ms, name):
+        return np.array([[getattr(m, name).x, getattr(m, name).y, getattr(m, name).z] for m in ms])
+
+    def wxyz(qs):
+        return np.array([[q.w, q.x, q.y, q.z] for q in qs])
+
+    np.testing.assert_array_equal(xyz(raw, "angular_velocity"), rec.gyr)
+    np.testing.assert_array_equal(xyz(raw, "linear_acceleration"), rec.acc)
+    np.testing.assert_array_equal(wxyz([m.orientation for m in est]), whole.quat)
+    np.testing.assert_array_equal(
+        wxyz([m.transforms[0].transform.rotation for m in tf]), whole.quat
+    )
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in est]
+    assert stamps == [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in raw]
+    assert np.all(np.diff(stamps) > 0)
+
+    sequences: dict[int, list[int]] = {}
+    with open(out, "rb") as f:
+        for record in StreamReader(f, validate_crcs=True).records:
+            if isinstance(record, Message):
+                sequences.setdefault(record.channel_id, []).append(record.sequence)
+    for seq in sequences.values():
+        assert seq == list(range(len(seq)))
