@@ -348,8 +348,8 @@ def test_a_threaded_replay_output_decodes_in_mcap_ros2_to_the_log_and_the_filter
     """`orient replay -o x.mcap` lays its chunks' records out in the compressing threads and does
     not wait for a chunk at each step of the replay; its file must still be the log and the
     filter's estimate, message for message, as mcap_ros2 decodes it through mcap's indexed reader
-    (CRCs checked) and mcap's stream reader (Data End CRC checked) finds it, sequence numbers
-    counting up per channel. Truth: the recording itself, and the filter run on it in memory."""
+    (CRCs checked), rosbags through the Message Index records and mcap's stream reader (Data End
+    CRC checked) find it, sequence numbers counting up per channel. Truth: the recording itself, and the filter run on it in memory."""
     from mcap.records import Message
     from mcap.stream_reader import StreamReader
 
@@ -385,6 +385,45 @@ def test_a_threaded_replay_output_decodes_in_mcap_ros2_to_the_log_and_the_filter
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in est]
     assert stamps == [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in raw]
     assert np.all(np.diff(stamps) > 0)
+
+    # Every Message Index entry (the MCAP spec's layout, read by hand) points at a Message record
+    # of its channel with its log time, in the chunk's records as zstd decompresses them.
+    import struct
+
+    import zstandard
+
+    data = out.read_bytes()
+    for ci in chunks:
+        at = ci.chunk_start_offset + 1 + 8 + 8 + 8
+        size, _crc, name_len = struct.unpack_from("<QII", data, at)
+        at += 16 + name_len
+        (records_len,) = struct.unpack_from("<Q", data, at)
+        records = zstandard.ZstdDecompressor().decompress(
+            data[at + 8 : at + 8 + records_len], max_output_size=size
+        )
+        for channel, offset in ci.message_index_offsets.items():
+            assert data[offset] == 0x07  # Message Index
+            entries = np.frombuffer(
+                data,
+                "<u8",
+                count=struct.unpack_from("<I", data, offset + 11)[0] // 8,
+                offset=offset + 15,
+            )
+            for log_time, where in entries.reshape(-1, 2).tolist():
+                assert records[where] == 0x05
+                assert struct.unpack_from("<HIQ", records, where + 9)[::2] == (channel, log_time)
+
+    # rosbags finds the messages through the chunks' Message Index records and decodes them
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([out], default_typestore=STORE) as reader:
+        conns = [c for c in reader.connections if c.topic == mcap.ESTIMATE]
+        found = [
+            (stamp, reader.deserialize(raw, c.msgtype))
+            for c, stamp, raw in reader.messages(connections=conns)
+        ]
+    assert [stamp for stamp, _ in found] == stamps
+    np.testing.assert_array_equal(wxyz([m.orientation for _, m in found]), whole.quat)
 
     sequences: dict[int, list[int]] = {}
     with open(out, "rb") as f:
