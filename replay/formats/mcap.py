@@ -436,8 +436,9 @@ ESTIMATES_LEVEL = -3
 
 
 class EstimatesMcapWriter:
-    """Raw samples and estimates a chunk at a time, flushed after each: a crash mid-way leaves a
-    file readable up to the last chunk written."""
+    """Raw samples and estimates a chunk at a time, the MCAP chunk under way ended after each (its
+    records laid out and compressed in `workers` threads, written in order as they finish): a
+    crash mid-way leaves a file readable up to the last chunk written."""
 
     def __init__(
         self,
