@@ -17,6 +17,16 @@ into one byte buffer by numba, without the GIL (so it overlaps the filter):
   report it, and the caller falls back to `repr`.
 - an int64 as its decimal digits;
 - a row may start with bytes copied verbatim (the input row of a CSV log).
+
+What a cell costs is mostly waiting, not arithmetic, so the kernel avoids three waits (each
+change held to the earlier kernel's bytes): a cell with the same bits as the one above it (a
+filter's bias and 1σ, which change at its correction rate, ~1 row in 60) is stored again from
+three held 8-byte words instead of found again; no branch depends on a sign or on whether 15
+digits suffice (both are as good as random: selects instead); and no byte just stored is read
+back (the trailing zeros are counted in the digit words with `ctlz`, a load of part of a fresh
+8-byte store waits for it). The kernel's helpers read the powers of ten from a global array
+rather than an argument, which numba would reference-count (atomically) at every inlined call.
+On a 10-minute replay's estimates (12 cells a row, one thread) that is 47 -> 23 ns a cell.
 """
 
 from __future__ import annotations
@@ -83,6 +93,20 @@ def _load8(typingctx, arr, at):
     return sig, codegen
 
 
+@intrinsic
+def _leading_zeros(typingctx, value):
+    """The count of leading zero bits of `value` (uint64; 64 for 0): LLVM's ctlz, one instruction."""
+    sig = types.uint64(types.uint64)
+
+    def codegen(context, builder, signature, args):
+        i64 = ir.IntType(64)
+        fnty = ir.FunctionType(i64, [i64, ir.IntType(1)])
+        fn = builder.module.declare_intrinsic("llvm.ctlz", [i64], fnty)
+        return builder.call(fn, [args[0], ir.Constant(ir.IntType(1), 0)])
+
+    return sig, codegen
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _two_product(a, b):
     """(p, e) with p + e == a * b exactly (an FMA gives the rounding error of the product)."""
@@ -91,13 +115,13 @@ def _two_product(a, b):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _scaled(a, k, pow10):
+def _scaled(a, k):
     """round(a * 10^k) as int64, from a double-double product (k >= 0)."""
     hi = a
     lo = 0.0
     while k > 0:
         step = min(k, 22)
-        p = pow10[step]
+        p = _POW10[step]
         h, e = _two_product(hi, p)
         e += lo * p
         hi = h + e  # renormalise (Fast2Sum, |h| >= |e|)
@@ -109,7 +133,7 @@ def _scaled(a, k, pow10):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _digits(a, e2, n, pow10):
+def _digits(a, e2, n):
     """(D, e10): a ~ D * 10^(e10 - n + 1) with D of exactly n digits, the nearest such; e2 is
     frexp's exponent of a (a = m 2^e2, m in [0.5, 1)), so log10(a) is within 0.302 below
     e2 log10(2)."""
@@ -119,7 +143,7 @@ def _digits(a, e2, n, pow10):
     lower = np.int64(100000000000000) if n == 15 else np.int64(10000000000000000)
     upper = lower * 10
     for _ in range(3):  # log10 may be one off next to a power of ten
-        d = _scaled(a, n - 1 - e10, pow10)
+        d = _scaled(a, n - 1 - e10)
         if d >= upper:
             e10 += 1
         elif d < lower:
@@ -152,9 +176,12 @@ def _eight_digits(x):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _digit_text(d, out, at):
-    """The 17 decimal digits of d (10^16 <= d < 10^17) into out[at:at + 17], with two 8-byte
-    stores (out must have 8 bytes of room after them; the bytes past at + 17 are scratch)."""
+def _digit_words(d):
+    """The 17 decimal digits of d (10^16 <= d < 10^17) as (the first, uint64; the next 8 and
+    the last 8 as ASCII words, for `_store8`; how many of the 16 after the first are trailing
+    zeros). The zeros are counted in the words (a '0' byte is 0 after the xor, and the last
+    digits are the top bytes), not by reading the text back: a load of bytes just stored waits
+    for the store when it is not the store's own width."""
     hi = np.int64(np.float64(d) * 1e-8)  # d // 10^8, give or take one: fixed below
     lo = d - hi * 100000000
     if lo < 0:
@@ -164,9 +191,24 @@ def _digit_text(d, out, at):
         hi += 1
         lo -= 100000000
     first = hi // 100000000  # 1..9
-    out[at] = np.uint8(48 + first)
-    _store8(out, at + 1, _eight_digits(_U(hi - first * 100000000)))
-    _store8(out, at + 9, _eight_digits(_U(lo)))
+    high = _eight_digits(_U(hi - first * 100000000))
+    low = _eight_digits(_U(lo))
+    zeros = _leading_zeros(low ^ _ASCII_ZEROS) >> _U(3)
+    if zeros == 8:
+        zeros += _leading_zeros(high ^ _ASCII_ZEROS) >> _U(3)
+    return _U(48 + first), high, low, np.int64(zeros)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _digit_text(d, out, at):
+    """The 17 decimal digits of d into out[at:at + 17] (`_digit_words`), with two 8-byte stores
+    (out must have 8 bytes of room after them; the bytes past at + 17 are scratch); returns
+    (the first digit's byte, the count of trailing zeros)."""
+    first, high, low, zeros = _digit_words(d)
+    out[at] = np.uint8(first)
+    _store8(out, at + 1, high)
+    _store8(out, at + 9, low)
+    return first, zeros
 
 
 @njit(cache=True, nogil=True)
@@ -191,18 +233,19 @@ def _put_int(out, pos, v):
     return pos + n
 
 
-# What `_decimal` found a float to be (`kind`); 15 and 17 are digit counts.
-_NAN, _INF, _ZERO, _WHOLE, _UNSUPPORTED = 0, 1, 2, 3, 4
+# What `_decimal` found a float to be (`kind`): _DIGITS, 17 significant digits (the last ones
+# maybe zeros); _REPEAT, the same bits as the cell above it (written again from its text).
+_NAN, _INF, _ZERO, _WHOLE, _UNSUPPORTED, _DIGITS, _REPEAT = 0, 1, 2, 3, 4, 17, 5
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _decimal(x, bits, pow10):
-    """(kind, negative, D, e10): x = ±D * 10^(e10 - n + 1) with n = kind digits (15 or 17), or a
+def _decimal(x, bits):
+    """(kind, negative, D, e10): x = ±D * 10^(e10 - 16) with D of 17 digits (kind _DIGITS), or a
     special kind. Pure arithmetic, so a loop of these overlaps its iterations."""
     if x != x:
         return _NAN, False, np.int64(0), 0
-    neg = x < 0 or (x == 0 and math.copysign(1.0, x) < 0)
-    a = -x if neg else x
+    neg = bits < 0  # the sign bit (-0.0 too), without a branch: a sign is as good as random
+    a = abs(x)
     if a == math.inf:
         return _INF, neg, np.int64(0), 0
     if a == 0:
@@ -212,25 +255,26 @@ def _decimal(x, bits, pow10):
     if a == math.floor(a):  # a whole number (a flag, a count): its digits and ".0"
         return _WHOLE, neg, np.int64(a), 0
     e2 = ((bits >> 52) & 0x7FF) - 1022  # frexp's exponent, from the float's own bits
-    d, e10 = _digits(a, e2, 17, pow10)
-    k = 14 - e10
-    if 0 <= k <= 22:  # 15 digits (rounded from the 17) when they read back the same
-        d15 = (d + 50) // 100
-        e15 = e10
-        if d15 == 1000000000000000:
-            d15 = 100000000000000
-            e15 += 1
-        if np.float64(d15) / pow10[14 - e15] == a:
-            return 15, neg, d15, e15
-    return 17, neg, d, e10
+    d, e10 = _digits(a, e2, 17)
+    # 15 digits (rounded from the 17) when they read back the same (tried from 1e-8 up), given
+    # as those 15 and two zeros (dropped with the other trailing zeros). Chosen by selects, not
+    # branches: which one a float needs is as good as random, and a branch the CPU guesses
+    # wrong costs more than the division.
+    d15 = (d + 50) // 100
+    carry = d15 == 1000000000000000  # rounded up to the next power of ten
+    e15 = e10 + 1 if carry else e10
+    d15 = 100000000000000 if carry else d15
+    k = min(max(14 - e15, 0), 22)
+    same = (e10 >= -8) & (np.float64(d15) / _POW10[k] == a)
+    return _DIGITS, neg, d15 * 100 if same else d, e15 if same else e10
 
 
 @njit(cache=True, nogil=True, inline="always")
 def _put_decimal(out, pos, kind, neg, d, e10):
-    """Write what `_decimal` found at out[pos:]; the new position. The 17 digits (15 ones are
-    made 17 with two zeros, dropped below like any trailing zero) are written where they end
-    up, the integer part (or the first digit) moved one place left to make room for the point,
-    then the trailing zeros dropped. Writes up to 8 bytes of scratch past the cell."""
+    """Write what `_decimal` found at out[pos:]; the new position. The 17 digits are written
+    where they end up (the first one moved left of the point, or the integer part moved one
+    place left to make room for it), then the trailing zeros dropped (counted by `_digit_text`).
+    Writes up to 8 bytes of scratch past the cell."""
     if kind == _NAN:
         out[pos], out[pos + 1], out[pos + 2] = 110, 97, 110  # nan
         return pos + 3
@@ -251,35 +295,26 @@ def _put_decimal(out, pos, kind, neg, d, e10):
             pos = _put_int(out, pos, d)
         out[pos], out[pos + 1] = 46, 48
         return pos + 2
-    if kind == 15:
-        d *= 100
     if -4 <= e10 < 0:  # 0.000ddd: the digits go straight to their place
         _store8(out, pos, _ZERO_POINT)  # "0.000000", the digits overwrite what is too many
         pos += 1 - e10
-        _digit_text(d, out, pos)
-        pos += 17
-        while out[pos - 1] == 48:  # drop trailing zeros (the first digit is not one)
-            pos -= 1
-        return pos
-    _digit_text(d, out, pos + 1)
-    end = pos + 18
+        _, zeros = _digit_text(d, out, pos)
+        return pos + 17 - zeros  # (the first digit is not a zero)
+    first, zeros = _digit_text(d, out, pos + 1)
+    end = pos + 18 - zeros
     if 0 <= e10 < 16:  # ddd.ddd (every digit of the integer part is there)
         for i in range(e10 + 1):
             out[pos + i] = out[pos + 1 + i]
         dot = pos + e10 + 1
         out[dot] = 46
-        while end - 1 > dot and out[end - 1] == 48:  # drop trailing zeros
-            end -= 1
-        if end - 1 == dot:  # no fraction left: d.0
-            out[end] = 48
-            end += 1
+        if end <= dot + 1:  # no fraction left: d.0
+            out[dot + 1] = 48
+            return dot + 2
         return end
     # d.ddde-XX
-    out[pos] = out[pos + 1]
+    out[pos] = first
     out[pos + 1] = 46
-    while end - 1 > pos + 1 and out[end - 1] == 48:  # drop trailing zeros
-        end -= 1
-    if end - 1 == pos + 1:  # one digit only: no point
+    if zeros == 16:  # one digit only: no point
         end = pos + 1
     out[end] = 101  # e
     out[end + 1] = 45 if e10 < 0 else 43
@@ -309,7 +344,7 @@ _BLOCK = 256  # rows whose digits are found before their text is written
 
 
 @njit(cache=True, nogil=True)
-def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
+def _write_rows(out, prefix, starts, ends, floats, ints, order):
     """Rows `prefix[starts[i]:ends[i]]` (if any), then the cells in `order` (k >= 0: floats[i, k],
     k < 0: ints[i, -1 - k]), comma separated, each row ending in a newline. Returns the bytes
     used, or -1 - i for row i holding a float outside the supported range. `out` must have 24
@@ -322,15 +357,24 @@ def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
     ds = np.empty((_BLOCK, m), dtype=np.int64)
     es = np.empty((_BLOCK, m), dtype=np.int16)
     bits = floats.view(np.int64)
+    # A cell with the same bits as the one above it (a filter's bias and 1σ change at its
+    # correction rate, not every sample) is that cell's text again, not digits found again: the
+    # text of a cell the next row repeats is held as three 8-byte words (stored again from
+    # there, not loaded from the row just written, whose stores the CPU may not have retired).
+    held = np.zeros((m, 3), dtype=np.uint64)
+    held_len = np.zeros(m, dtype=np.int64)
     pos = 0
     for b0 in range(0, n, _BLOCK):
         b1 = min(b0 + _BLOCK, n)
         for i in range(b0, b1):
+            r = i - b0
             for j in range(m):
-                kind, neg, d, e10 = _decimal(floats[i, j], bits[i, j], pow10)
+                if i and bits[i, j] == bits[i - 1, j]:
+                    kinds[r, j] = _REPEAT
+                    continue
+                kind, neg, d, e10 = _decimal(floats[i, j], bits[i, j])
                 if kind == _UNSUPPORTED:
                     return -1 - i
-                r = i - b0
                 kinds[r, j], negs[r, j], ds[r, j], es[r, j] = kind, neg, d, e10
         for i in range(b0, b1):
             r = i - b0
@@ -338,13 +382,41 @@ def _write_rows(out, prefix, starts, ends, floats, ints, order, pow10):
             if starts.shape[0]:
                 pos = _copy(out, pos, prefix, starts[i], ends[i])
                 first = False
-            for k in order:
+            for c in range(order.shape[0]):
+                k = order[c]
                 if not first:
                     out[pos] = 44
                     pos += 1
                 first = False
                 if k >= 0:
-                    pos = _put_decimal(out, pos, kinds[r, k], negs[r, k], ds[r, k], es[r, k])
+                    if kinds[r, k] == _REPEAT:
+                        _store8(out, pos, held[k, 0])
+                        _store8(out, pos + 8, held[k, 1])
+                        _store8(out, pos + 16, held[k, 2])
+                        pos += held_len[k]
+                        continue
+                    start = pos
+                    e10 = es[r, k]
+                    if kinds[r, k] == _DIGITS and -4 <= e10 < 0:
+                        # 0.000ddd, most of a filter's estimates: `_put_decimal`'s branch, here
+                        # so that no array is handed to a function in the loop (numba counts
+                        # references to it then, atomically, twice a call)
+                        out[pos] = 45  # '-', kept if negative (no branch)
+                        pos += np.int64(negs[r, k])
+                        _store8(out, pos, _ZERO_POINT)  # the digits overwrite what is too many
+                        pos += 1 - e10
+                        lead, high, low, zeros = _digit_words(ds[r, k])
+                        _store8(out, pos, lead | (high << _U(8)))
+                        _store8(out, pos + 8, (high >> _U(56)) | (low << _U(8)))
+                        out[pos + 16] = np.uint8(low >> _U(56))
+                        pos += 17 - zeros
+                    else:
+                        pos = _put_decimal(out, pos, kinds[r, k], negs[r, k], ds[r, k], e10)
+                    if i + 1 < n and bits[i + 1, k] == bits[i, k]:
+                        held[k, 0] = _load8(out, start)
+                        held[k, 1] = _load8(out, start + 8)
+                        held[k, 2] = _load8(out, start + 16)
+                        held_len[k] = pos - start
                 else:
                     pos = _put_int(out, pos, ints[i, -1 - k])
             out[pos] = 10
@@ -426,7 +498,7 @@ def _format(floats, ints, order, prefix, starts, ends):
     verbatim = int((ends - starts).sum()) if starts.size else 0
     size = verbatim + n * (FLOAT_WIDTH * floats.shape[1] + INT_WIDTH * ints.shape[1] + 1) + _SCRATCH
     out = np.empty(size, dtype=np.uint8)
-    used = _write_rows(out, prefix, starts, ends, floats, ints, order, _POW10)
+    used = _write_rows(out, prefix, starts, ends, floats, ints, order)
     if used >= 0:
         return out[:used]
     return _rows_slow(floats, ints, order, prefix, starts, ends)

@@ -146,6 +146,25 @@ def test_the_text_is_the_documented_spelling_at_every_magnitude():
     assert cells == [_spec_cell(float(v)) for v in values.reshape(-1)]
 
 
+def test_cells_repeated_from_the_row_above_are_spelt_like_any_other():
+    # A cell with the bits of the one above it is written from that cell's held text: runs of
+    # repeats of every length, in some columns and not others, of every length of text, signs,
+    # zeros of both signs (different bits, different text) and NaN, against the decimal module's
+    # spelling of each cell on its own.
+    rng = np.random.default_rng(8)
+    n, m = 6_000, 5
+    fresh = rng.standard_normal((n, m)) * 10.0 ** rng.integers(-5, 6, (n, m))
+    fresh[rng.random((n, m)) < 0.05] = rng.choice([0.0, -0.0, np.nan, 2.0, 0.25], 1)[0]
+    values = fresh.copy()
+    keep = rng.random((n, m)) < np.array([0.0, 0.5, 0.9, 0.98, 1.0])  # per column
+    for i in range(1, n):
+        values[i, keep[i]] = values[i - 1, keep[i]]
+    values[n // 2, 3] = -0.0
+    values[n // 2 + 1, 3] = 0.0
+    cells = _cells(numtext.rows([values], workers=2))
+    assert cells == [_spec_cell(float(v)) if v == v else "nan" for v in values.reshape(-1)]
+
+
 def test_verbatim_rows_of_every_length_are_copied_exactly():
     # Rows copied 8 bytes a move: lengths 0 to 40 at every alignment, up to the text's last byte.
     rng = np.random.default_rng(4)
