@@ -1,7 +1,7 @@
 """End-to-end replay cost per format: read a log, estimate, write the estimates, against the filter alone.
 
     python benchmarks/replay.py [--minutes 60] [--rate 1000] [--formats csv,mcap,rosbag] [--repeat 3]
-    python benchmarks/replay.py --ecosystem 2,10,60 [--repeat 3]
+    python benchmarks/replay.py --ecosystem 2,10,60[:RUNS] [--repeat 3]
     python benchmarks/replay.py --many 100 [--repeat 3]
 
 The log is a 1 kHz synthetic recording (a minute of `slow-rotation`, repeated) of the given length,
@@ -29,6 +29,8 @@ With `--ecosystem`, `orient replay LOG -o OUT` runs against what a user would wr
 as a whole process (`_ecosystem.py`: pandas/pyarrow + VQF + `to_csv` on CSV; rosbags' AnyReader +
 VQF + mcap-ros2-support's writer on a ROS 2 bag; mcap's reader + VQF + that writer on MCAP).
 Targets: ours >= 3x faster than the pandas pipeline and >= 5x than the rosbags one, at every length.
+Each length runs `--repeat` times (at least 3), but a log of 30 minutes or more once (an hour's
+rosbags pipeline takes minutes), unless given as MINUTES:RUNS; a progress bar says which run.
 """
 
 from __future__ import annotations
@@ -324,45 +326,97 @@ def _process_s(cmd: list[str]) -> float:
     return time.perf_counter() - start
 
 
+LONG_MINUTES = 30.0  # a log this long or longer is run once unless its runs are given
+
+
+def ecosystem_lengths(text: str, repeat: int) -> list[tuple[float, int]]:
+    """`--ecosystem`'s "2,10,60" or "2,10:5,60:1" as (minutes, runs) pairs: a length alone gets
+    `repeat` runs, or one from `LONG_MINUTES` on (the ecosystem's pipelines take minutes there)."""
+    lengths = []
+    for item in text.split(","):
+        minutes, _, runs = item.strip().partition(":")
+        try:
+            m = float(minutes)
+            n = int(runs) if runs else (1 if m >= LONG_MINUTES else repeat)
+        except ValueError:
+            raise ValueError(f"--ecosystem: {item!r} is not MINUTES or MINUTES:RUNS") from None
+        if not (m > 0 and n >= 1):
+            raise ValueError(f"--ecosystem: {item!r} needs minutes > 0 and runs >= 1")
+        lengths.append((m, n))
+    return lengths
+
+
+def _size(path: Path) -> int:
+    """Bytes in a file or a folder (a bag)."""
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+    return path.stat().st_size if path.exists() else 0
+
+
 def ecosystem(
-    minutes_list: list[float],
+    lengths: list[tuple[float, int]],
     rate_hz: float,
-    repeat: int,
     console,
     wanted=("csv", "rosbag", "mcap"),
 ) -> Table:
     """`orient replay LOG -o OUT` against what a user would write instead (`_ecosystem.py`), both
-    as whole processes, in turn (A B A B ...: a busy machine slows both alike); medians."""
+    as whole processes, in turn (A B A B ...: a busy machine slows both alike); medians of the
+    runs given per length. Each format's log and outputs are deleted once its row is measured
+    (an hour's bag and its outputs take a few GB); the most they took at once is printed."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
     pairs = (("csv", "pandas", "log.csv", "out.csv"), ("rosbag", "rosbags", "bag", "out.mcap"),
              ("mcap", "mcap", "log.mcap", "out.mcap"))  # fmt: skip
+    pairs = [p for p in pairs if p[0] in wanted]
     targets = {"pandas": 3.0, "rosbags": 5.0, "mcap": None}
     eco = [sys.executable, os.path.join(_HERE, "_ecosystem.py")]
     compile_bytecode()
     orient = [sys.executable, "-m", "service.cli", "replay"]
     table = Table(title="orient replay against the ecosystem's pipeline (whole processes, medians)")
-    for col in ("log", "format", "ours s", "pipeline", "theirs s", "theirs / ours", "target"):
+    for col in ("log", "format", "runs", "ours s", "pipeline", "theirs s", "theirs / ours",
+                "target"):  # fmt: skip
         table.add_column(col, justify="right")
-    for minutes in minutes_list:
-        rec = make_log(minutes, rate_hz)
-        with tempfile.TemporaryDirectory() as tmp:
-            for fmt, name, src_name, out_name in (p for p in pairs if p[0] in wanted):
-                src, out = Path(tmp) / src_name, Path(tmp) / out_name
-                with console.status(f"writing the {minutes:g}-minute {fmt} log"):
+    steps = sum(len(pairs) * (1 + 2 * runs) for _, runs in lengths)
+    most = 0
+    with Progress(
+        TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(), console=console, transient=True,
+    ) as progress:  # fmt: skip
+        task = progress.add_task("ecosystem", total=steps)
+        for minutes, runs in lengths:
+            rec = make_log(minutes, rate_hz)
+            for fmt, name, src_name, out_name in pairs:
+                with tempfile.TemporaryDirectory() as tmp:
+                    src, out = Path(tmp) / src_name, Path(tmp) / out_name
+                    theirs_out = out.with_name("theirs" + out.suffix)
+                    progress.update(task, description=f"{minutes:g} min {fmt}: writing the log")
                     write_bag(src, rec) if fmt == "rosbag" else formats.write(src, rec)
-                ours, theirs = [], []
-                for _ in range(repeat):
-                    with console.status(f"{minutes:g} min {fmt}: orient replay / {name}"):
+                    progress.advance(task)
+                    ours, theirs = [], []
+                    for k in range(runs):
+                        progress.update(task, description=f"{minutes:g} min {fmt}: orient replay, "
+                                        f"run {k + 1} of {runs}")  # fmt: skip
                         ours.append(_process_s([*orient, str(src), "-o", str(out)]))
-                        theirs.append(_process_s([*eco, name, str(src), str(out)]))
+                        progress.advance(task)
+                        progress.update(task, description=f"{minutes:g} min {fmt}: {name}, run "
+                                        f"{k + 1} of {runs}")  # fmt: skip
+                        theirs.append(_process_s([*eco, name, str(src), str(theirs_out)]))
+                        progress.advance(task)
+                    used = _size(src) + _size(out) + _size(theirs_out)
+                    most = max(most, used)
+                    console.print(f"{minutes:g} min {fmt}: log and outputs {used / 1e9:.2f} GB "
+                                  "on disk, deleted")  # fmt: skip
                 ratio = float(np.median(np.array(theirs) / np.array(ours)))
                 goal = targets[name]
                 style = "green" if goal is None or ratio >= goal else "red"
                 table.add_row(
-                    f"{minutes:g} min", fmt, f"{np.median(ours):.2f}", name,
+                    f"{minutes:g} min", fmt, f"{runs}", f"{np.median(ours):.2f}", name,
                     f"{np.median(theirs):.2f}", f"[{style}]{ratio:.1f}x[/{style}]",
                     "-" if goal is None else f">= {goal:g}x",
                 )  # fmt: skip
+            del rec
     console.print(table)
+    console.print(f"disk: at most {most / 1e9:.2f} GB at once (one format's log and outputs)")
     return table
 
 
@@ -445,8 +499,9 @@ def main() -> None:
     )  # fmt: skip
     parser.add_argument(
         "--ecosystem",
-        metavar="MINUTES,...",
-        help="instead: orient replay against the ecosystem's pipelines on logs of these lengths",
+        metavar="MINUTES[:RUNS],...",
+        help="instead: orient replay against the ecosystem's pipelines on logs of these lengths "
+        f"(runs: --repeat, at least 3, or 1 from {LONG_MINUTES:g} minutes on)",
     )
     parser.add_argument(
         "--many", type=int, metavar="N",
@@ -462,8 +517,11 @@ def main() -> None:
         _markdown.write(args.markdown, [table])
         return
     if args.ecosystem:
-        lengths = [float(m) for m in args.ecosystem.split(",")]
-        table = ecosystem(lengths, args.rate, max(args.repeat, 3), console, args.formats.split(","))
+        try:
+            lengths = ecosystem_lengths(args.ecosystem, max(args.repeat, 3))
+        except ValueError as exc:
+            parser.error(str(exc))
+        table = ecosystem(lengths, args.rate, console, args.formats.split(","))
         _markdown.write(args.markdown, [table])
         return
     rec = make_log(args.minutes, args.rate)

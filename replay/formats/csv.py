@@ -155,6 +155,7 @@ class EstimatesCsvWriter:
         self.path = os.fspath(path)
         self._file = None
         self._input_columns: list[str] | None = None  # set when the rows are copied verbatim
+        self._buffers: list = []  # the formatter's text arrays, used again for every chunk
 
     def write(self, recording: Recording, estimate, filtered: Recording | None = None) -> None:
         """`recording`'s rows as logged, then the estimate's cells (`filtered`, the calibrated
@@ -187,12 +188,14 @@ class EstimatesCsvWriter:
             new = [value for _, value in estimates]
             if isinstance(rows, RowText) and rows.holds(recording):
                 parts = numtext.row_parts(
-                    new, prefix=rows.text, starts=rows.starts, ends=rows.ends, workers=WORKERS
-                )
+                    new, prefix=rows.text, starts=rows.starts, ends=rows.ends, workers=WORKERS,
+                    buffers=self._buffers,
+                )  # fmt: skip
             else:  # a chunk without its text (read again by the careful reader): same columns
                 parts = numtext.row_parts(
-                    [*_input_cells(recording, self._input_columns), *new], workers=WORKERS
-                )
+                    [*_input_cells(recording, self._input_columns), *new], workers=WORKERS,
+                    buffers=self._buffers,
+                )  # fmt: skip
             for part in parts:
                 self._file.write(part)
             self._file.flush()
@@ -213,6 +216,7 @@ class EstimatesCsvWriter:
             exact,
             columns + extra + [(names, v.reshape(len(v), -1)) for names, v in estimates],
             header=first,
+            buffers=self._buffers,
         )
         self._file.flush()
 
@@ -251,9 +255,13 @@ def _write_table(path, recording: Recording, time_column: str, exact, columns) -
         _write_rows(f, recording, time_column, exact, columns, header=True)
 
 
-def _write_rows(f, recording: Recording, time_column: str, exact, columns, header: bool) -> None:
+def _write_rows(
+    f, recording: Recording, time_column: str, exact, columns, header: bool, buffers=None
+) -> None:
     """Header (if asked) and rows into the binary file `f`, `_CHUNK_ROWS` rows a formatting pass
-    (`numtext`: every float reads back bit for bit)."""
+    (`numtext`: every float reads back bit for bit), into the arrays of `buffers` (a list kept
+    by the caller; one of its own if None) used again for every pass."""
+    buffers = [] if buffers is None else buffers
     names: list[str] = [time_column]
     for cols, _ in columns:
         names.extend(cols)
@@ -269,7 +277,7 @@ def _write_rows(f, recording: Recording, time_column: str, exact, columns, heade
         cells = [clock, floats[start:stop]]
         if movement is not None:
             cells.append(movement[start:stop])
-        for part in numtext.row_parts(cells, workers=WORKERS):
+        for part in numtext.row_parts(cells, workers=WORKERS, buffers=buffers):
             f.write(part)
 
 

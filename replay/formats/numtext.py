@@ -443,9 +443,13 @@ def row_parts(
     starts: np.ndarray | None = None,
     ends: np.ndarray | None = None,
     workers: int = 1,
+    buffers: list | None = None,
 ) -> list:
     """`rows` as a list of buffers (uint8 arrays or bytes) to write one after the other, without
-    joining them into one object."""
+    joining them into one object. With `buffers` (a list the caller keeps, empty at first), the
+    text goes into the arrays held there, grown when too small, instead of new ones: the parts
+    returned are valid until the next call with that list. (A new array of the ~15 MB a chunk
+    takes is new pages from the kernel, zeroed and faulted in one by one.)"""
     cells = [np.asarray(c) for c in cells]
     cells = [c[:, None] if c.ndim == 1 else c for c in cells]
     n = cells[0].shape[0] if cells else len(starts)
@@ -481,23 +485,34 @@ def row_parts(
             )
             for a, b in itertools.pairwise(bounds.tolist())
         ]
+        if buffers is not None:
+            buffers.extend([None] * (len(parts) - len(buffers)))
         return list(
             pool("numtext", workers).map(
-                lambda part: _format(*part[:2], order, prefix, *part[2:]), parts
+                lambda k: _format(*parts[k][:2], order, prefix, *parts[k][2:], buffers, k),
+                range(len(parts)),
             )
         )
-    return [_format(floats, ints, order, prefix, starts, ends)]
+    if buffers is not None and not buffers:
+        buffers.append(None)
+    return [_format(floats, ints, order, prefix, starts, ends, buffers, 0)]
 
 
 _MIN_SPLIT = 4096
 _SCRATCH = 24  # bytes past the text the kernel's 8-byte stores may touch
 
 
-def _format(floats, ints, order, prefix, starts, ends):
+def _format(floats, ints, order, prefix, starts, ends, buffers=None, k=0):
+    """The text of these rows, in buffers[k] if that is large enough (else a new array, kept
+    there); with no `buffers`, in a new array."""
     n = floats.shape[0]
     verbatim = int((ends - starts).sum()) if starts.size else 0
     size = verbatim + n * (FLOAT_WIDTH * floats.shape[1] + INT_WIDTH * ints.shape[1] + 1) + _SCRATCH
-    out = np.empty(size, dtype=np.uint8)
+    out = None if buffers is None else buffers[k]
+    if out is None or out.size < size:
+        out = np.empty(size, dtype=np.uint8)
+        if buffers is not None:
+            buffers[k] = out
     used = _write_rows(out, prefix, starts, ends, floats, ints, order)
     if used >= 0:
         return out[:used]

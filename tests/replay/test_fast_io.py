@@ -165,6 +165,20 @@ def test_cells_repeated_from_the_row_above_are_spelt_like_any_other():
     assert cells == [_spec_cell(float(v)) if v == v else "nan" for v in values.reshape(-1)]
 
 
+def test_text_arrays_used_again_give_each_call_its_own_rows():
+    # The writer hands the formatter the same arrays for every chunk: larger chunks grow them,
+    # smaller ones leave stale text past their end, none of which may reach the rows.
+    rng = np.random.default_rng(9)
+    kept: list = []
+    for n in (9_000, 20_000, 300, 20_000, 8_193):
+        values = rng.standard_normal((n, 3)) * 10.0 ** rng.integers(-4, 4, (n, 3))
+        flags = rng.integers(0, 7, n)
+        parts = numtext.row_parts([values, flags], workers=2, buffers=kept)
+        got = b"".join(bytes(p) for p in parts)  # (valid until the next call)
+        assert got == numtext.rows([values, flags])
+    assert 1 <= len(kept) <= 2
+
+
 def test_verbatim_rows_of_every_length_are_copied_exactly():
     # Rows copied 8 bytes a move: lengths 0 to 40 at every alignment, up to the text's last byte.
     rng = np.random.default_rng(4)
@@ -638,3 +652,26 @@ def test_an_estimates_csv_read_by_pyarrow_is_the_estimate_bit_for_bit(tmp_path, 
     assert _same_bits(col("std_x", "std_y", "std_z"), est.attitude_std)
     assert _same_bits(col("rest")[:, 0], est.rest) and _same_bits(col("flags")[:, 0], est.flags)
     assert _same_bits(col("gyr_x", "gyr_y", "gyr_z"), rec.gyr)
+
+
+@pytest.mark.parametrize("engine", ["c", "pyarrow"])
+def test_an_estimates_csv_read_by_pandas_is_the_estimate_bit_for_bit(tmp_path, monkeypatch, engine):
+    """pandas' readers (its own C parser and its pyarrow engine; neither is ours) read every
+    estimate cell back to the filter's value, every bit (cells repeated from the row above, as
+    bias and 1σ mostly are, included), and the copied input cells to the logged samples."""
+    import pandas as pd
+
+    rec, log = _csv_log(tmp_path, seconds=30)
+    monkeypatch.setattr(runner, "CHUNK", 4000)
+    out = tmp_path / "out.csv"
+    runner.replay_log(str(log), output=str(out), progress=False)
+    frame = pd.read_csv(out, engine=engine)
+    col = lambda *names: frame[list(names)].to_numpy(dtype=np.float64)  # noqa: E731
+    est = _sequential_estimate(read_csv(log))
+    assert np.mean(est.gyro_bias[1:] == est.gyro_bias[:-1]) > 0.5  # repeats are covered
+    assert _same_bits(col("q_w", "q_x", "q_y", "q_z"), est.quat)
+    assert _same_bits(col("bias_x", "bias_y", "bias_z"), est.gyro_bias)
+    assert _same_bits(col("std_x", "std_y", "std_z"), est.attitude_std)
+    assert _same_bits(col("rest")[:, 0], est.rest) and _same_bits(col("flags")[:, 0], est.flags)
+    assert _same_bits(col("gyr_x", "gyr_y", "gyr_z"), rec.gyr)
+    assert _same_bits(col("acc_x", "acc_y", "acc_z"), rec.acc)
