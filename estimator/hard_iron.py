@@ -59,8 +59,14 @@ _QUIET_T = 81  # s since the last gated block
 _RETAKE_T = 82  # s since f was last re-taken (large before the first)
 _H0 = 83  # 3: the prior h (the seed, or 0)
 _HOUT = 86  # 3: the offset in use (`_offset_in_use`)
-_NS = 89
+# moments of the accepted blocks' mean field y, for the norm test (`_norm_ratio`): [Σw, Σw|y|²,
+# Σw|y|⁴, Σw y (3), Σw y yᵀ (9), Σw |y|² y (3)]; over the last ref_time_s, and over the whole log
+_MOM = 89  # 18: windowed (weights decay with ref_time_s)
+_MOMC = 107  # 18: cumulative
+_NMOM = 18
+_NS = 125
 _NS_V1 = 82  # a state saved before _RETAKE_T, _H0 and _HOUT: completed on load
+_NS_V2 = 89  # a state saved before the moments: they start empty on load
 
 _NEVER = 1e9  # s: the _RETAKE_T of a state that never re-took f
 
@@ -82,7 +88,9 @@ _P_REF_D = 13
 _P_DETECT = 14
 _P_QUIET_T = 15
 _P_SOFT = 16
-_NP = 17
+_P_DET_NORM = 17
+_P_NORM_RATIO = 18
+_NP = 19
 
 
 @dataclass(frozen=True)
@@ -117,6 +125,15 @@ class HardIronParams:
         soft iron, f the world field in the body) is the same whenever the body is back in the
         same orientation, so it does not average away over blocks: it biases h by up to this
         fraction of the field and enters the reported 1σ as a consider term (not P).
+    detect_norm_rel: a magnet is declared only if the estimate is at least this far from the
+        prior (|h − h₀|, relative to |f|): larger than what a sensor's own calibration residual
+        and an indoor field's inhomogeneity make of it (a few µT, ≤ ~0.1 of the field), and half
+        the smallest magnet it is meant for (0.3× the field).
+    norm_ratio: ... and only if subtracting the estimate makes the field's squared norm over the
+        accepted blocks of the last ref_time_s this much less variable than subtracting the
+        prior (variance ratio): a body-fixed offset is what makes |m| change with orientation,
+        and |m − h| is then constant; a field that changes with position does not collapse so.
+        Offline the estimate is used only if the same holds over the whole log.
     ref_time_s, ref_norm_th, ref_dip_th_rad: the reset needs a block whose corrected field
         agrees in norm (relative) and dip with their low-pass (this time constant) over the
         accepted blocks since convergence: a world-fixed disturbance (which the estimate rightly
@@ -140,6 +157,8 @@ class HardIronParams:
     detect_fraction: float = 0.1
     quiet_time_s: float = 4.0
     soft_rel: float = 0.02
+    detect_norm_rel: float = 0.15
+    norm_ratio: float = 0.25
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -235,6 +254,25 @@ class HardIronEstimator:
         return out
 
     @property
+    def detected(self) -> bool:
+        """True once a magnet was declared (the estimate is in use, not the prior)."""
+        return bool(self._s[_NRESET] > 0)
+
+    @property
+    def norm_ratio(self) -> float:
+        """Var|y − h|² / Var|y − h₀|² over every accepted block so far (y a block's mean field,
+        h the estimate, h₀ the prior): how much of the field norm's spread the estimate
+        explains over the whole log (1 with no spread yet)."""
+        return float(_norm_ratio(self._s, _MOMC))
+
+    @property
+    def whole_log_offset(self) -> bool:
+        """True if the final estimate may be subtracted from every sample of the log (offline):
+        a magnet was declared, and the estimate collapses the field norm's spread over all of
+        it (`norm_ratio` below the bound), i.e. the same offset held from start to end."""
+        return self.detected and self.norm_ratio < self.params.norm_ratio
+
+    @property
     def converged(self) -> bool:
         return bool(self._s[_CONV])
 
@@ -278,6 +316,8 @@ class HardIronEstimator:
             h0 = np.zeros(3) if seed0 is None else np.asarray(seed0[0], dtype=np.float64)
             use = _X + 3 if vec[_NRESET] > 0 else _HREF
             vec = np.concatenate([vec, [_NEVER], h0, vec[use : use + 3]])
+        if vec.shape == (_NS_V2,):
+            vec = np.concatenate([vec, np.zeros(_NS - _NS_V2)])  # the norm test starts afresh
         if vec.shape != (_NS,):
             raise ValueError(f"hard_iron state['vector'] must have length {_NS}, got {vec.shape}")
         if not np.all(np.isfinite(vec)):
@@ -414,6 +454,50 @@ def _consider_h(K):
 
 
 @kernel
+def _add_moments(s, base, decay, y):
+    """Fold the block mean y (3,) into the moments at s[base:] after weighting the old by decay."""
+    u = y[0] * y[0] + y[1] * y[1] + y[2] * y[2]
+    for k in range(_NMOM):
+        s[base + k] *= decay
+    s[base] += 1.0
+    s[base + 1] += u
+    s[base + 2] += u * u
+    for i in range(3):
+        s[base + 3 + i] += y[i]
+        s[base + 15 + i] += u * y[i]
+        for j in range(3):
+            s[base + 6 + 3 * i + j] += y[i] * y[j]
+
+
+@kernel
+def _norm_spread(s, base, h0, h1, h2):
+    """The variance of |y − h|² over the moments at s[base:] (h's constant |h|² drops out)."""
+    w = s[base]
+    if not w > 0.0:
+        return 0.0
+    eu = s[base + 1] / w
+    var = s[base + 2] / w - eu * eu
+    h = (h0, h1, h2)
+    for i in range(3):
+        ei = s[base + 3 + i] / w
+        var -= 4.0 * h[i] * (s[base + 15 + i] / w - eu * ei)
+        for j in range(3):
+            var += 4.0 * h[i] * h[j] * (s[base + 6 + 3 * i + j] / w - ei * s[base + 3 + j] / w)
+    return max(var, 0.0)
+
+
+@kernel(python=True)
+def _norm_ratio(s, base):
+    """Var|y − ĥ|² / Var|y − h₀|² over the moments at s[base:] (ĥ the estimate, h₀ the prior):
+    small when the estimate explains why the field's norm changed with orientation; 1 if
+    there is no spread to explain."""
+    v0 = _norm_spread(s, base, s[_H0], s[_H0 + 1], s[_H0 + 2])
+    if not v0 > 0.0:
+        return 1.0
+    return _norm_spread(s, base, s[_X + 3], s[_X + 4], s[_X + 5]) / v0
+
+
+@kernel
 def _close_block(s, p):
     """Kalman update with the block mean; returns 1 if the filter should retake its heading."""
     n = s[_N]
@@ -461,6 +545,11 @@ def _close_block(s, p):
         return 0
     s[_REJ_T] = 0.0
     s[_LASTOK] = 1.0
+    _add_moments(s, _MOM, math.exp(-s[_BT] / p[_P_REF_T]), y)
+    if s[_QUIET_T] >= p[_P_QUIET_T]:
+        # the whole log's test leaves out the blocks soon after a gated one: a world-fixed
+        # disturbance a second long is re-taken as the field and accepted from then on
+        _add_moments(s, _MOMC, 1.0, y)
     s[_QUIET_T] += s[_BT]
     s[_RETAKE_T] += s[_BT]
     K = PHt @ Si
@@ -514,6 +603,12 @@ def _close_block(s, p):
         s[_REF_N] = fn
         s[_REF_D] = dip
         agree = True
+    if s[_NRESET] == 0.0 and moved:
+        # a magnet only where the offset is larger than a calibration residual and it is what
+        # makes the field's norm change with orientation (not a field that changes with place)
+        d0 = x[3:] - s[_H0 : _H0 + 3]
+        if math.sqrt(d0 @ d0) < p[_P_DET_NORM] * fn or _norm_ratio(s, _MOM) >= p[_P_NORM_RATIO]:
+            return 0
     if (moved or fine) and agree:
         if fine:
             s[_FINE] = 1.0

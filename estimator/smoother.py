@@ -59,7 +59,9 @@ def smooth(
         hi.update(t, gyr, mag, acc)
         h = np.broadcast_to(hi.h, (n, 3))
         std = np.broadcast_to(hi.std, (n, 3))
-        if np.all(np.isfinite(h[:1])):
+        # the final estimate is subtracted from every sample only if the same offset held over
+        # the whole log (a magnet on for part of it would be subtracted where it was not)
+        if np.all(np.isfinite(h[:1])) and hi.whole_log_offset:
             mag = mag - h
     est = _smooth(fwd, t, gyr, acc, mag)
     if hi is not None:

@@ -55,6 +55,7 @@ class Plan:
     meta: dict[str, Any] = dataclasses.field(default_factory=dict)
     hard_iron_ut: np.ndarray | None = None  # (3,) µT, fixed in the body: a magnet on the robot
     soft_iron: np.ndarray | None = None  # (3, 3) symmetric, near identity: steel on the robot
+    mag_gradient_ut_m: np.ndarray | None = None  # (3, 3) µT/m: an inhomogeneous world field
     duration_s: float = 0.0  # s, set by `plan`
     rate_hz: float = 0.0  # Hz, the scenario's default, set by `plan`
 
@@ -74,6 +75,7 @@ class Plan:
             disturbances=self.disturbances,
             mag_hard_iron_ut=self.hard_iron_ut,
             mag_soft_iron=self.soft_iron,
+            mag_gradient_ut_m=self.mag_gradient_ut_m,
             movement=None if moving_from is None else (lambda t: t >= moving_from),
             meta=self.meta,
         )
@@ -216,6 +218,26 @@ def _translation(rng, duration_s):
             "translation_bursts": bursts,
             "translation_intervals_s": [(b["start_s"], b["end_s"]) for b in bursts],
         },
+    )
+
+
+def _gradient(rng, lo_ut_m: float, hi_ut_m: float) -> np.ndarray:
+    """(3, 3) µT/m: a random gradient of a source-free field (symmetric and traceless, as
+    curl B = 0 and div B = 0 make it), of Frobenius norm uniform in [lo, hi]."""
+    a = rng.standard_normal((3, 3))
+    g = 0.5 * (a + a.T)
+    g -= np.trace(g) / 3.0 * np.eye(3)
+    return g * (rng.uniform(lo_ut_m, hi_ut_m) / np.linalg.norm(g))
+
+
+def _inhomogeneous(rng, duration_s):
+    # The translation scenario's turns, moves and shakes, walked through a room whose field
+    # changes by 2..6 µT per metre (steel in the floor and walls): the field the body sees
+    # moves with its position, with no magnet on the body.
+    plan = _translation(rng, duration_s)
+    grad = _gradient(rng, 2.0, 6.0)
+    return dataclasses.replace(
+        plan, mag_gradient_ut_m=grad, meta={**plan.meta, "mag_gradient_ut_m": grad.tolist()}
     )
 
 
@@ -516,6 +538,12 @@ _REGISTRY: dict[str, _Scenario] = {
     ),
     "translation": _Scenario(
         "slow turns with linear-acceleration bursts: moves and shakes", 60.0, 200.0, _translation
+    ),
+    "inhomogeneous-field": _Scenario(
+        "translation's turns and moves through a field with a 2-6 µT/m gradient, no magnet",
+        60.0,
+        200.0,
+        _inhomogeneous,
     ),
     "vibration": _Scenario(
         "slow turns with 15-150 Hz linear and angular vibration, at 1 kHz", 30.0, 1000.0, _vibration

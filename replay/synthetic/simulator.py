@@ -136,6 +136,7 @@ def simulate(
     disturbances: Sequence[MagneticDisturbance] = (),
     mag_hard_iron_ut: Sequence[float] | None = None,
     mag_soft_iron: Sequence[Sequence[float]] | None = None,
+    mag_gradient_ut_m: Sequence[Sequence[float]] | None = None,
     movement: Callable[[np.ndarray], np.ndarray] | None = None,
     meta: dict[str, Any] | None = None,
 ) -> Recording:
@@ -154,6 +155,9 @@ def simulate(
         mag_soft_iron: (3, 3) symmetric positive definite, near identity: steel on the robot
             distorting the ambient field (Earth and world disturbances) before the hard iron and
             the body-frame disturbances add; None for the identity.
+        mag_gradient_ut_m: (3, 3) µT/m, the world field's gradient (row i: ∂B_i/∂(x, y, z),
+            ENU): an inhomogeneous field, B(p) = mag_world_ut + G p at the trajectory's position
+            p (m; needs an `AnalyticTrajectory` with `position`); None for a uniform field.
         movement: t -> bool mask of the samples a metric scores; None scores all.
         meta: extra entries for `Recording.meta`.
     """
@@ -187,6 +191,13 @@ def simulate(
     specific_force = rot.rotate(back, lin_acc - GRAVITY_WORLD_M_S2)
 
     m_world = np.broadcast_to(m_world0, (n, 3)).copy()
+    if mag_gradient_ut_m is not None:
+        grad = np.asarray(mag_gradient_ut_m, dtype=float)
+        if grad.shape != (3, 3) or not np.all(np.isfinite(grad)):
+            raise ValueError(f"mag_gradient_ut_m must be a finite (3, 3) µT/m, got {grad!r}")
+        if not (isinstance(trajectory, AnalyticTrajectory) and trajectory.position is not None):
+            raise ValueError("mag_gradient_ut_m needs an AnalyticTrajectory with a position")
+        m_world += trajectory.position_truth(t_seen)[0] @ grad.T
     m_body_extra = np.zeros((n, 3))
     disturbed = np.zeros(n, dtype=bool)
     for d in disturbances:
