@@ -13,7 +13,9 @@ from ._kernel import run as _run
 from .hard_iron import HardIronEstimator
 from .params import FilterParams, make_params
 
-HARD_IRON_DEFAULT = False
+HARD_IRON_DEFAULT = True
+# on by default since it declares a magnet only where one explains the field (docs/filter.md, "A
+# magnet on the robot"); until then the offset in use is the prior and the output is the same
 
 _STATE_VERSION = 6
 # version 6 saves the fields by name (`_layout.SAVED`); versions 2-5 saved a flat vector,
@@ -248,8 +250,8 @@ class OrientationFilter:
             "params": self.params.to_dict(),
             "fields": state_fields(self._f),
         }
-        if self.hard_iron is not None:
-            out["hard_iron"] = self.hard_iron.state
+        # None when off: a state without the key was saved before the estimate was on by default
+        out["hard_iron"] = None if self.hard_iron is None else self.hard_iron.state
         return out
 
     @state.setter
@@ -278,8 +280,13 @@ class OrientationFilter:
         except TypeError as exc:  # an unknown parameter name
             raise ValueError(f"state['params']: {exc}") from None
         check_state_values(values, params.vector())
-        hard_iron = None
-        if state.get("hard_iron") is not None:
+        if "hard_iron" not in state:
+            # saved before the estimate was on by default (it ran without one): it starts now,
+            # from the calibration's prior, and changes nothing until it declares a magnet
+            hard_iron = make_hard_iron(HARD_IRON_DEFAULT, self.calibration)
+        elif state["hard_iron"] is None:
+            hard_iron = None
+        else:
             hard_iron = HardIronEstimator()
             hard_iron.load_state(state["hard_iron"])
         self.hard_iron = hard_iron

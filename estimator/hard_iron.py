@@ -68,6 +68,7 @@ _NS = 125
 _NS_V1 = 82  # a state saved before _RETAKE_T, _H0 and _HOUT: completed on load
 _NS_V2 = 89  # a state saved before the moments: they start empty on load
 
+_NW = 123  # scratch for the per-block algebra (`_close_block`, `_propagate`)
 _NEVER = 1e9  # s: the _RETAKE_T of a state that never re-took f
 
 # ---- parameter vector slots
@@ -358,11 +359,13 @@ def _integrate(s, wx, wy, wz, dt):
     ax = wx * dt
     ay = wy * dt
     az = wz * dt
-    ang = math.sqrt(ax * ax + ay * ay + az * az)
-    if ang < 1e-12:
-        c = 1.0
-        k = 0.5
+    a2 = ax * ax + ay * ay + az * az
+    if a2 < 0.01:
+        # cos(θ/2) and sin(θ/2)/θ by their series: below 0.1 rad the next terms are < 1e-10
+        c = 1.0 - a2 * (0.125 - a2 / 384.0)
+        k = 0.5 - a2 * (1.0 / 48.0 - a2 / 3840.0)
     else:
+        ang = math.sqrt(a2)
         c = math.cos(0.5 * ang)
         k = math.sin(0.5 * ang) / ang
     dx = k * ax
@@ -396,24 +399,36 @@ def _open_block(s):
 
 
 @kernel
-def _propagate(s, p, r):
-    """End of a block: f ← Rᵀ f with R (3, 3) the block's rotation, P ← F P Fᵀ + Q."""
+def _propagate(s, p, r, w):
+    """End of a block: f ← Rᵀ f with R (3, 3) the block's rotation, P ← F P Fᵀ + Q
+    (F = diag(Rᵀ, I); written out: the per-block algebra is most of the estimator's cost)."""
     T = s[_BT]
-    f = np.empty(3)
-    for i in range(3):
-        f[i] = r[0, i] * s[_X] + r[1, i] * s[_X + 1] + r[2, i] * s[_X + 2]
-    for i in range(3):
-        s[_X + i] = f[i]
-    F = np.eye(6)
-    F[:3, :3] = r.T
+    f0 = r[0, 0] * s[_X] + r[1, 0] * s[_X + 1] + r[2, 0] * s[_X + 2]
+    f1 = r[0, 1] * s[_X] + r[1, 1] * s[_X + 1] + r[2, 1] * s[_X + 2]
+    f2 = r[0, 2] * s[_X] + r[1, 2] * s[_X + 1] + r[2, 2] * s[_X + 2]
+    s[_X], s[_X + 1], s[_X + 2] = f0, f1, f2
     P = s[_P : _P + 36].reshape(6, 6)
-    Pn = F @ P @ F.T
-    sc2 = _field_scale(s) ** 2
+    a = w[0:18].reshape((3, 6))  # Rᵀ P[:3, :] (w: scratch, `_NW`)
     for i in range(3):
-        Pn[i, i] += p[_P_FRW] ** 2 * sc2 * T
-        Pn[3 + i, 3 + i] += p[_P_HRW] ** 2 * sc2 * T
-    Pn = 0.5 * (Pn + Pn.T)
-    s[_P : _P + 36] = Pn.ravel()
+        for j in range(6):
+            a[i, j] = r[0, i] * P[0, j] + r[1, i] * P[1, j] + r[2, i] * P[2, j]
+    for i in range(3):
+        for j in range(3):
+            P[i, j] = a[i, 0] * r[0, j] + a[i, 1] * r[1, j] + a[i, 2] * r[2, j]
+        for j in range(3, 6):
+            P[i, j] = a[i, j]
+            P[j, i] = a[i, j]
+    sc2 = _field_scale(s) ** 2
+    qf = p[_P_FRW] ** 2 * sc2 * T
+    qh = p[_P_HRW] ** 2 * sc2 * T
+    for i in range(3):
+        P[i, i] += qf
+        P[3 + i, 3 + i] += qh
+    for i in range(6):
+        for j in range(i + 1, 6):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
 
 
 @kernel
@@ -425,8 +440,8 @@ def _field_scale(s):
 
 
 @kernel
-def _inv3(a):
-    out = np.empty((3, 3))
+def _inv3(a, out):
+    """out (3, 3) ← a⁻¹."""
     out[0, 0] = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
     out[0, 1] = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
     out[0, 2] = a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]
@@ -437,7 +452,9 @@ def _inv3(a):
     out[2, 1] = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
     out[2, 2] = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
     det = a[0, 0] * out[0, 0] + a[0, 1] * out[1, 0] + a[0, 2] * out[2, 0]
-    return out / det
+    for i in range(3):
+        for j in range(3):
+            out[i, j] /= det
 
 
 @kernel
@@ -498,28 +515,43 @@ def _norm_ratio(s, base):
 
 
 @kernel
-def _close_block(s, p):
+def _close_block(s, p, w):
     """Kalman update with the block mean; returns 1 if the filter should retake its heading."""
     n = s[_N]
     s[_CLOSED] = 1.0
     if n < 1.0:
         return 0
     sc = _field_scale(s)
-    H = np.zeros((3, 6))
-    y = np.empty(3)
+    # views of the scratch w (`_NW`): no allocation per block
+    A = w[0:9].reshape((3, 3))  # the mean rotation: ȳ = f + A h
+    y = w[9:12]
+    nu = w[12:15]
     for i in range(3):
-        H[i, i] = 1.0
         for j in range(3):
-            H[i, 3 + j] = s[_A + 3 * i + j] / n
+            A[i, j] = s[_A + 3 * i + j] / n
         y[i] = s[_B + i] / n
-    x = s[_X : _X + 6].copy()
-    P = s[_P : _P + 36].reshape(6, 6).copy()
-    nu = y - H @ x
-    R = ((p[_P_NOISE] * sc) ** 2 / n + (p[_P_FLOOR] * sc) ** 2) * np.eye(3)
-    PHt = P @ H.T
-    S = H @ PHt + R
-    Si = _inv3(S)
-    d2 = nu @ (Si @ nu)
+    for i in range(3):
+        nu[i] = y[i] - s[_X + i] - (A[i, 0] * s[_X + 3] + A[i, 1] * s[_X + 4] + A[i, 2] * s[_X + 5])
+    x = s[_X : _X + 6]  # views: written in place
+    P = s[_P : _P + 36].reshape(6, 6)
+    rr = (p[_P_NOISE] * sc) ** 2 / n + (p[_P_FLOOR] * sc) ** 2  # R = rr I
+    # P Hᵀ (6, 3) and S = H P Hᵀ + R with H = [I, A], written out
+    PHt = w[15:33].reshape((6, 3))
+    for i in range(6):
+        for j in range(3):
+            PHt[i, j] = P[i, j] + P[i, 3] * A[j, 0] + P[i, 4] * A[j, 1] + P[i, 5] * A[j, 2]
+    S = w[33:42].reshape((3, 3))
+    for i in range(3):
+        for j in range(3):
+            S[i, j] = (
+                PHt[i, j] + A[i, 0] * PHt[3, j] + A[i, 1] * PHt[4, j] + A[i, 2] * PHt[5, j]
+            )
+        S[i, i] += rr
+    Si = w[42:51].reshape((3, 3))
+    _inv3(S, Si)
+    d2 = 0.0
+    for i in range(3):
+        d2 += nu[i] * (Si[i, 0] * nu[0] + Si[i, 1] * nu[1] + Si[i, 2] * nu[2])
     if d2 > p[_P_GATE]:
         s[_QUIET_T] = 0.0
         s[_NREJ] += 1.0
@@ -527,17 +559,16 @@ def _close_block(s, p):
         s[_LASTOK] = 0.0
         if s[_REJ_T] >= p[_P_REJ_T]:
             # the world field changed: re-take f from this block given h, keep h
-            Ah = H[:, 3:]
-            Phh = P[3:, 3:]
-            fnew = y - Ah @ x[3:]
-            cross = -Ah @ Phh
-            Pff = R + Ah @ Phh @ Ah.T
+            Phh = P[3:, 3:].copy()
+            fnew = y - A @ x[3:]
+            cross = -A @ Phh
+            Pff = rr * np.eye(3) + A @ Phh @ A.T
             for i in range(3):
-                s[_X + i] = fnew[i]
-            P[:3, :3] = Pff
-            P[:3, 3:] = cross
-            P[3:, :3] = cross.T
-            s[_P : _P + 36] = P.ravel()
+                x[i] = fnew[i]
+                for j in range(3):
+                    P[i, j] = Pff[i, j]
+                    P[i, 3 + j] = cross[i, j]
+                    P[3 + j, i] = cross[i, j]
             s[_REJ_T] = 0.0
             s[_RETAKE_T] = 0.0
         else:
@@ -552,35 +583,51 @@ def _close_block(s, p):
         _add_moments(s, _MOMC, 1.0, y)
     s[_QUIET_T] += s[_BT]
     s[_RETAKE_T] += s[_BT]
-    K = PHt @ Si
+    K = w[51:69].reshape((6, 3))
+    for i in range(6):
+        for j in range(3):
+            K[i, j] = PHt[i, 0] * Si[0, j] + PHt[i, 1] * Si[1, j] + PHt[i, 2] * Si[2, j]
     if s[_RETAKE_T] < p[_P_QUIET_T]:
         _consider_h(K)
-    x = x + K @ nu
-    IKH = np.eye(6) - K @ H
-    P = IKH @ P @ IKH.T + K @ R @ K.T
-    P = 0.5 * (P + P.T)
     for i in range(6):
-        s[_X + i] = x[i]
-    s[_P : _P + 36] = P.ravel()
+        x[i] += K[i, 0] * nu[0] + K[i, 1] * nu[1] + K[i, 2] * nu[2]
+    # P ← P − K Mᵀ − M Kᵀ + K S Kᵀ with M = P Hᵀ: the Joseph form (I − K H) P (I − K H)ᵀ +
+    # K R Kᵀ multiplied out, right for the Schmidt gain too; the upper triangle, mirrored
+    KS = w[105:123].reshape((6, 3))
+    for i in range(6):
+        for j in range(3):
+            KS[i, j] = K[i, 0] * S[0, j] + K[i, 1] * S[1, j] + K[i, 2] * S[2, j]
+    for i in range(6):
+        for j in range(i, 6):
+            v = P[i, j]
+            for m in range(3):
+                v += KS[i, m] * K[j, m] - K[i, m] * PHt[j, m] - PHt[i, m] * K[j, m]
+            P[i, j] = v
+            P[j, i] = v
     # convergence, judged across the vertical (the part of h that moves heading)
-    g = s[_ACC : _ACC + 3].copy()
-    gn = math.sqrt(g @ g)
+    g0, g1, g2 = s[_ACC], s[_ACC + 1], s[_ACC + 2]
+    gn = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
     if not gn > 0.0:
         return 0
-    g = g / gn
-    proj = np.eye(3) - np.outer(g, g)
-    f = x[:3]
-    fh = proj @ f
-    fhn = math.sqrt(fh @ fh)
+    g0, g1, g2 = g0 / gn, g1 / gn, g2 / gn
+    # f across the vertical, and h's variance across it: tr(Π P_hh Π) = tr P_hh − gᵀ P_hh g
+    fg = x[0] * g0 + x[1] * g1 + x[2] * g2
+    fh0, fh1, fh2 = x[0] - fg * g0, x[1] - fg * g1, x[2] - fg * g2
+    fhn = math.sqrt(fh0 * fh0 + fh1 * fh1 + fh2 * fh2)
     if not fhn > 0.0:
         return 0
-    var_h = np.trace(proj @ P[3:, 3:] @ proj)
+    gg = (g0, g1, g2)
+    var_h = 0.0
+    for i in range(3):
+        var_h += P[3 + i, 3 + i]
+        for j in range(3):
+            var_h -= gg[i] * P[3 + i, 3 + j] * gg[j]
     if var_h < (p[_P_CONV] * fhn) ** 2:
         s[_CONV] = 1.0
     if var_h >= (p[_P_DETECT] * fhn) ** 2 and s[_NRESET] == 0.0:
         return 0  # too uncertain yet to tell a magnet from the prior
-    fn = math.sqrt(f @ f)
-    dip = math.asin(max(-1.0, min(1.0, -(f @ g) / fn)))
+    fn = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    dip = math.asin(max(-1.0, min(1.0, -fg / fn)))
     if s[_REF_N] <= 0.0:
         s[_REF_N] = fn
         s[_REF_D] = dip
@@ -588,8 +635,12 @@ def _close_block(s, p):
     k = 1.0 - math.exp(-s[_BT] / p[_P_REF_T])
     s[_REF_N] += k * (fn - s[_REF_N])
     s[_REF_D] += k * (dip - s[_REF_D])
-    dh = proj @ (x[3:] - s[_HREF : _HREF + 3])
-    dhn = math.sqrt(dh @ dh)
+    u0 = x[3] - s[_HREF]
+    u1 = x[4] - s[_HREF + 1]
+    u2 = x[5] - s[_HREF + 2]
+    ug = u0 * g0 + u1 * g1 + u2 * g2
+    u0, u1, u2 = u0 - ug * g0, u1 - ug * g1, u2 - ug * g2
+    dhn = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
     # a reset on detection (early, rough) and once more when converged: between the two the
     # estimate moves enough for the filter to judge the corrected field disturbed
     fine = s[_CONV] > 0.0 and s[_NRESET] > 0.0 and s[_FINE] == 0.0
@@ -606,8 +657,9 @@ def _close_block(s, p):
     if s[_NRESET] == 0.0 and moved:
         # a magnet only where the offset is larger than a calibration residual and it is what
         # makes the field's norm change with orientation (not a field that changes with place)
-        d0 = x[3:] - s[_H0 : _H0 + 3]
-        if math.sqrt(d0 @ d0) < p[_P_DET_NORM] * fn or _norm_ratio(s, _MOM) >= p[_P_NORM_RATIO]:
+        e0, e1, e2 = x[3] - s[_H0], x[4] - s[_H0 + 1], x[5] - s[_H0 + 2]
+        far = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) >= p[_P_DET_NORM] * fn
+        if not far or _norm_ratio(s, _MOM) >= p[_P_NORM_RATIO]:
             return 0
     if (moved or fine) and agree:
         if fine:
@@ -666,6 +718,9 @@ def _reported_std(p, s, out):
 def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     n = t.shape[0]
     r = np.empty((3, 3))
+    std = np.empty(3)
+    w = np.empty(_NW)
+    stale = True
     for i in range(n):
         ti = t[i]
         gx, gy, gz = gyr[i, 0], gyr[i, 1], gyr[i, 2]
@@ -717,7 +772,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
             if dt > p[_P_GAP]:
                 # nothing is known of the rotation in a gap: forget f, keep h
                 if s[_CLOSED] == 0.0:
-                    _close_block(s, p)
+                    _close_block(s, p, w)
                 P = s[_P : _P + 36].reshape(6, 6).copy()
                 big = (2.0 * s[_SCALE]) ** 2
                 for k in range(3):
@@ -727,37 +782,45 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                     P[k, k] = big
                 s[_P : _P + 36] = P.ravel()
                 _open_block(s)
+                stale = True
             else:
                 # the rotation over dt with the held rate (that of the previous valid sample)
                 _integrate(s, s[_G], s[_G + 1], s[_G + 2], dt)
                 s[_BT] += dt
                 if s[_CLOSED] > 0.0:
                     _qmat(s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3], r)
-                    _propagate(s, p, r)
+                    _propagate(s, p, r, w)
                     _open_block(s)
+                    stale = True
             if g_ok:
                 s[_G], s[_G + 1], s[_G + 2] = gx, gy, gz
-        if m_ok:
+        ax, ay, az = acc[i, 0], acc[i, 1], acc[i, 2]
+        a_ok = ax - ax == 0.0 and ay - ay == 0.0 and az - az == 0.0
+        if m_ok or a_ok:
             _qmat(s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3], r)
+        if m_ok:
             for k in range(3):
                 for j in range(3):
                     s[_A + 3 * k + j] += r[k, j]
                 s[_B + k] += r[k, 0] * mx + r[k, 1] * my + r[k, 2] * mz
             s[_N] += 1.0
-        ax, ay, az = acc[i, 0], acc[i, 1], acc[i, 2]
-        if ax - ax == 0.0 and ay - ay == 0.0 and az - az == 0.0:
+        if a_ok:
             # the vertical in the block's first frame, for the convergence test
-            _qmat(s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3], r)
             for k in range(3):
                 s[_ACC + k] += r[k, 0] * ax + r[k, 1] * ay + r[k, 2] * az
         reset = False
         if s[_BT] >= p[_P_PERIOD]:
-            reset = _close_block(s, p) == 1
+            reset = _close_block(s, p, w) == 1
             _offset_in_use(s, p)
+            stale = True
         out_reset[i] = reset
         # the offset in use: the prior until the estimate has converged away from it (a magnet
         # found), then the estimate. An estimate still learning would drag the heading around,
         # and one that stays near the prior is within the bias the model's errors give it
+        if stale:
+            # the reported 1σ changes only where a block closes or propagates (or at the start)
+            _reported_std(p, s, std)
+            stale = False
         for k in range(3):
             out_h[i, k] = s[_HOUT + k]
-        _reported_std(p, s, out_std[i])
+            out_std[i, k] = std[k]
