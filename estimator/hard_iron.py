@@ -68,7 +68,7 @@ _NS = 125
 _NS_V1 = 82  # a state saved before _RETAKE_T, _H0 and _HOUT: completed on load
 _NS_V2 = 89  # a state saved before the moments: they start empty on load
 
-_NW = 123  # scratch for the per-block algebra (`_close_block`, `_propagate`)
+_NW = 7  # 6×6 scratch planes for the per-block algebra (`_close_block`, `_propagate`)
 _NEVER = 1e9  # s: the _RETAKE_T of a state that never re-took f
 
 # ---- parameter vector slots
@@ -355,7 +355,7 @@ def _qmat(q0, q1, q2, q3, r):
 
 @kernel
 def _integrate(s, wx, wy, wz, dt):
-    """q ← q ⊗ Exp(ω dt), exact."""
+    """q ← q ⊗ Exp(ω dt)."""
     ax = wx * dt
     ay = wy * dt
     az = wz * dt
@@ -376,11 +376,11 @@ def _integrate(s, wx, wy, wz, dt):
     q1 = a0 * dx + a1 * c + a2 * dz - a3 * dy
     q2 = a0 * dy - a1 * dz + a2 * c + a3 * dx
     q3 = a0 * dz + a1 * dy - a2 * dx + a3 * c
-    nn = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    s[_Q] = q0 * nn
-    s[_Q + 1] = q1 * nn
-    s[_Q + 2] = q2 * nn
-    s[_Q + 3] = q3 * nn
+    # no renormalisation: the step is a unit quaternion to 1e-10, and q restarts at 1 every block
+    s[_Q] = q0
+    s[_Q + 1] = q1
+    s[_Q + 2] = q2
+    s[_Q + 3] = q3
 
 
 @kernel
@@ -407,8 +407,9 @@ def _propagate(s, p, r, w):
     f1 = r[0, 1] * s[_X] + r[1, 1] * s[_X + 1] + r[2, 1] * s[_X + 2]
     f2 = r[0, 2] * s[_X] + r[1, 2] * s[_X + 1] + r[2, 2] * s[_X + 2]
     s[_X], s[_X + 1], s[_X + 2] = f0, f1, f2
-    P = s[_P : _P + 36].reshape(6, 6)
-    a = w[0:18].reshape((3, 6))  # Rᵀ P[:3, :] (w: scratch, `_NW`)
+    P = w[5]
+    _load_p(s, P)
+    a = w[6, :3, :]  # Rᵀ P[:3, :] (w: scratch (_NW, 6, 6): views, no allocation or reshape)
     for i in range(3):
         for j in range(6):
             a[i, j] = r[0, i] * P[0, j] + r[1, i] * P[1, j] + r[2, i] * P[2, j]
@@ -429,6 +430,21 @@ def _propagate(s, p, r, w):
             v = 0.5 * (P[i, j] + P[j, i])
             P[i, j] = v
             P[j, i] = v
+    _store_p(s, P)
+
+
+@kernel
+def _load_p(s, P):
+    for i in range(6):
+        for j in range(6):
+            P[i, j] = s[_P + 6 * i + j]
+
+
+@kernel
+def _store_p(s, P):
+    for i in range(6):
+        for j in range(6):
+            s[_P + 6 * i + j] = P[i, j]
 
 
 @kernel
@@ -523,9 +539,9 @@ def _close_block(s, p, w):
         return 0
     sc = _field_scale(s)
     # views of the scratch w (`_NW`): no allocation per block
-    A = w[0:9].reshape((3, 3))  # the mean rotation: ȳ = f + A h
-    y = w[9:12]
-    nu = w[12:15]
+    A = w[0, :3, :3]  # the mean rotation: ȳ = f + A h
+    y = w[0, 3, :3]
+    nu = w[0, 4, :3]
     for i in range(3):
         for j in range(3):
             A[i, j] = s[_A + 3 * i + j] / n
@@ -533,21 +549,22 @@ def _close_block(s, p, w):
     for i in range(3):
         nu[i] = y[i] - s[_X + i] - (A[i, 0] * s[_X + 3] + A[i, 1] * s[_X + 4] + A[i, 2] * s[_X + 5])
     x = s[_X : _X + 6]  # views: written in place
-    P = s[_P : _P + 36].reshape(6, 6)
+    P = w[5]  # written back to s at the end
+    _load_p(s, P)
     rr = (p[_P_NOISE] * sc) ** 2 / n + (p[_P_FLOOR] * sc) ** 2  # R = rr I
     # P Hᵀ (6, 3) and S = H P Hᵀ + R with H = [I, A], written out
-    PHt = w[15:33].reshape((6, 3))
+    PHt = w[1, :, :3]
     for i in range(6):
         for j in range(3):
             PHt[i, j] = P[i, j] + P[i, 3] * A[j, 0] + P[i, 4] * A[j, 1] + P[i, 5] * A[j, 2]
-    S = w[33:42].reshape((3, 3))
+    S = w[2, :3, :3]
     for i in range(3):
         for j in range(3):
             S[i, j] = (
                 PHt[i, j] + A[i, 0] * PHt[3, j] + A[i, 1] * PHt[4, j] + A[i, 2] * PHt[5, j]
             )
         S[i, i] += rr
-    Si = w[42:51].reshape((3, 3))
+    Si = w[2, 3:, :3]
     _inv3(S, Si)
     d2 = 0.0
     for i in range(3):
@@ -569,6 +586,7 @@ def _close_block(s, p, w):
                     P[i, j] = Pff[i, j]
                     P[i, 3 + j] = cross[i, j]
                     P[3 + j, i] = cross[i, j]
+            _store_p(s, P)
             s[_REJ_T] = 0.0
             s[_RETAKE_T] = 0.0
         else:
@@ -583,7 +601,7 @@ def _close_block(s, p, w):
         _add_moments(s, _MOMC, 1.0, y)
     s[_QUIET_T] += s[_BT]
     s[_RETAKE_T] += s[_BT]
-    K = w[51:69].reshape((6, 3))
+    K = w[3, :, :3]
     for i in range(6):
         for j in range(3):
             K[i, j] = PHt[i, 0] * Si[0, j] + PHt[i, 1] * Si[1, j] + PHt[i, 2] * Si[2, j]
@@ -593,7 +611,7 @@ def _close_block(s, p, w):
         x[i] += K[i, 0] * nu[0] + K[i, 1] * nu[1] + K[i, 2] * nu[2]
     # P ← P − K Mᵀ − M Kᵀ + K S Kᵀ with M = P Hᵀ: the Joseph form (I − K H) P (I − K H)ᵀ +
     # K R Kᵀ multiplied out, right for the Schmidt gain too; the upper triangle, mirrored
-    KS = w[105:123].reshape((6, 3))
+    KS = w[4, :, :3]
     for i in range(6):
         for j in range(3):
             KS[i, j] = K[i, 0] * S[0, j] + K[i, 1] * S[1, j] + K[i, 2] * S[2, j]
@@ -604,6 +622,7 @@ def _close_block(s, p, w):
                 v += KS[i, m] * K[j, m] - K[i, m] * PHt[j, m] - PHt[i, m] * K[j, m]
             P[i, j] = v
             P[j, i] = v
+    _store_p(s, P)
     # convergence, judged across the vertical (the part of h that moves heading)
     g0, g1, g2 = s[_ACC], s[_ACC + 1], s[_ACC + 2]
     gn = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
@@ -719,7 +738,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     n = t.shape[0]
     r = np.empty((3, 3))
     std = np.empty(3)
-    w = np.empty(_NW)
+    w = np.empty((_NW, 6, 6))
     stale = True
     for i in range(n):
         ti = t[i]
