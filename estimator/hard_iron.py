@@ -354,36 +354,6 @@ def _qmat(q0, q1, q2, q3, r):
 
 
 @kernel
-def _integrate(s, wx, wy, wz, dt):
-    """q ← q ⊗ Exp(ω dt)."""
-    ax = wx * dt
-    ay = wy * dt
-    az = wz * dt
-    a2 = ax * ax + ay * ay + az * az
-    if a2 < 0.01:
-        # cos(θ/2) and sin(θ/2)/θ by their series: below 0.1 rad the next terms are < 1e-10
-        c = 1.0 - a2 * (0.125 - a2 / 384.0)
-        k = 0.5 - a2 * (1.0 / 48.0 - a2 / 3840.0)
-    else:
-        ang = math.sqrt(a2)
-        c = math.cos(0.5 * ang)
-        k = math.sin(0.5 * ang) / ang
-    dx = k * ax
-    dy = k * ay
-    dz = k * az
-    a0, a1, a2, a3 = s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3]
-    q0 = a0 * c - a1 * dx - a2 * dy - a3 * dz
-    q1 = a0 * dx + a1 * c + a2 * dz - a3 * dy
-    q2 = a0 * dy - a1 * dz + a2 * c + a3 * dx
-    q3 = a0 * dz + a1 * dy - a2 * dx + a3 * c
-    # no renormalisation: the step is a unit quaternion to 1e-10, and q restarts at 1 every block
-    s[_Q] = q0
-    s[_Q + 1] = q1
-    s[_Q + 2] = q2
-    s[_Q + 3] = q3
-
-
-@kernel
 def _open_block(s):
     s[_Q] = 1.0
     for k in range(1, 4):
@@ -589,6 +559,9 @@ def _close_block(s, p, w):
             _store_p(s, P)
             s[_REJ_T] = 0.0
             s[_RETAKE_T] = 0.0
+            # the blocks before are of another field (or another magnet): the norm test restarts
+            for k in range(_NMOM):
+                s[_MOM + k] = 0.0
         else:
             s[_RETAKE_T] += s[_BT]
         return 0
@@ -733,6 +706,18 @@ def _reported_std(p, s, out):
         out[k] = math.sqrt(max(s[_P + (3 + k) * 7], 0.0) + c2 + d * d)
 
 
+@kernel
+def _flush(s, q0, q1, q2, q3, a, b0, b1, b2, nm, c0, c1, c2, bt):
+    """The open block's running sums (held in `_run`'s locals) into s."""
+    s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3] = q0, q1, q2, q3
+    for k in range(9):
+        s[_A + k] = a[k]
+    s[_B], s[_B + 1], s[_B + 2] = b0, b1, b2
+    s[_N] = nm
+    s[_ACC], s[_ACC + 1], s[_ACC + 2] = c0, c1, c2
+    s[_BT] = bt
+
+
 @kernel(python=True)
 def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     n = t.shape[0]
@@ -740,16 +725,26 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     std = np.empty(3)
     w = np.empty((_NW, 6, 6))
     stale = True
+    # the open block's sums and the held rate live in locals here (s is written where a block
+    # closes and at the end): per sample this is most of the estimator's cost
+    q0, q1, q2, q3 = s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3]
+    a00, a01, a02 = s[_A], s[_A + 1], s[_A + 2]
+    a10, a11, a12 = s[_A + 3], s[_A + 4], s[_A + 5]
+    a20, a21, a22 = s[_A + 6], s[_A + 7], s[_A + 8]
+    b0, b1, b2 = s[_B], s[_B + 1], s[_B + 2]
+    nm = s[_N]
+    c0, c1, c2 = s[_ACC], s[_ACC + 1], s[_ACC + 2]
+    bt = s[_BT]
+    h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
+    av = np.empty(9)
     for i in range(n):
         ti = t[i]
         gx, gy, gz = gyr[i, 0], gyr[i, 1], gyr[i, 2]
-        if gx - gx == 0.0 and gy - gy == 0.0 and gz - gz == 0.0:
-            g_ok = True
-        else:
-            g_ok = False
+        g_ok = gx - gx == 0.0 and gy - gy == 0.0 and gz - gz == 0.0
         mx, my, mz = mag[i, 0], mag[i, 1], mag[i, 2]
         m_ok = mx - mx == 0.0 and my - my == 0.0 and mz - mz == 0.0
         m_ok = m_ok and (mx != 0.0 or my != 0.0 or mz != 0.0)
+        opened = False
         if s[_INIT] <= 0.0:
             if m_ok:
                 sc = math.sqrt(mx * mx + my * my + mz * mz)
@@ -777,6 +772,8 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                 if g_ok:
                     s[_G], s[_G + 1], s[_G + 2] = gx, gy, gz
                 _open_block(s)
+                opened = True
+                h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
             else:
                 for k in range(3):
                     out_h[i, k] = np.nan
@@ -791,46 +788,100 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
             if dt > p[_P_GAP]:
                 # nothing is known of the rotation in a gap: forget f, keep h
                 if s[_CLOSED] == 0.0:
+                    av[0], av[1], av[2] = a00, a01, a02
+                    av[3], av[4], av[5] = a10, a11, a12
+                    av[6], av[7], av[8] = a20, a21, a22
+                    _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
                     _close_block(s, p, w)
-                P = s[_P : _P + 36].reshape(6, 6).copy()
                 big = (2.0 * s[_SCALE]) ** 2
                 for k in range(3):
                     for j in range(6):
-                        P[k, j] = 0.0
-                        P[j, k] = 0.0
-                    P[k, k] = big
-                s[_P : _P + 36] = P.ravel()
+                        s[_P + 6 * k + j] = 0.0
+                        s[_P + 6 * j + k] = 0.0
+                    s[_P + 7 * k] = big
                 _open_block(s)
+                opened = True
                 stale = True
             else:
-                # the rotation over dt with the held rate (that of the previous valid sample)
-                _integrate(s, s[_G], s[_G + 1], s[_G + 2], dt)
-                s[_BT] += dt
+                # the rotation over dt with the held rate (that of the previous valid sample):
+                # q ← q ⊗ Exp(ω dt), cos(θ/2) and sin(θ/2)/θ by their series below 0.1 rad
+                # (next terms < 1e-10; no renormalisation: q restarts at 1 every block)
+                ex = s[_G] * dt
+                ey = s[_G + 1] * dt
+                ez = s[_G + 2] * dt
+                e2 = ex * ex + ey * ey + ez * ez
+                if e2 < 0.01:
+                    cc = 1.0 - e2 * (0.125 - e2 / 384.0)
+                    kk = 0.5 - e2 * (1.0 / 48.0 - e2 / 3840.0)
+                else:
+                    ang = math.sqrt(e2)
+                    cc = math.cos(0.5 * ang)
+                    kk = math.sin(0.5 * ang) / ang
+                dx, dy, dz = kk * ex, kk * ey, kk * ez
+                q0, q1, q2, q3 = (
+                    q0 * cc - q1 * dx - q2 * dy - q3 * dz,
+                    q0 * dx + q1 * cc + q2 * dz - q3 * dy,
+                    q0 * dy - q1 * dz + q2 * cc + q3 * dx,
+                    q0 * dz + q1 * dy - q2 * dx + q3 * cc,
+                )
+                bt += dt
                 if s[_CLOSED] > 0.0:
-                    _qmat(s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3], r)
+                    s[_BT] = bt
+                    _qmat(q0, q1, q2, q3, r)
                     _propagate(s, p, r, w)
                     _open_block(s)
+                    opened = True
                     stale = True
             if g_ok:
                 s[_G], s[_G + 1], s[_G + 2] = gx, gy, gz
+        if opened:
+            q0, q1, q2, q3 = 1.0, 0.0, 0.0, 0.0
+            a00 = a01 = a02 = a10 = a11 = a12 = a20 = a21 = a22 = 0.0
+            b0 = b1 = b2 = 0.0
+            nm = 0.0
+            c0 = c1 = c2 = 0.0
+            bt = 0.0
         ax, ay, az = acc[i, 0], acc[i, 1], acc[i, 2]
         a_ok = ax - ax == 0.0 and ay - ay == 0.0 and az - az == 0.0
         if m_ok or a_ok:
-            _qmat(s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3], r)
-        if m_ok:
-            for k in range(3):
-                for j in range(3):
-                    s[_A + 3 * k + j] += r[k, j]
-                s[_B + k] += r[k, 0] * mx + r[k, 1] * my + r[k, 2] * mz
-            s[_N] += 1.0
-        if a_ok:
-            # the vertical in the block's first frame, for the convergence test
-            for k in range(3):
-                s[_ACC + k] += r[k, 0] * ax + r[k, 1] * ay + r[k, 2] * az
+            # R(q), the rotation body-now -> the block's first body frame
+            r00 = 1 - 2 * (q2 * q2 + q3 * q3)
+            r01 = 2 * (q1 * q2 - q0 * q3)
+            r02 = 2 * (q1 * q3 + q0 * q2)
+            r10 = 2 * (q1 * q2 + q0 * q3)
+            r11 = 1 - 2 * (q1 * q1 + q3 * q3)
+            r12 = 2 * (q2 * q3 - q0 * q1)
+            r20 = 2 * (q1 * q3 - q0 * q2)
+            r21 = 2 * (q2 * q3 + q0 * q1)
+            r22 = 1 - 2 * (q1 * q1 + q2 * q2)
+            if m_ok:
+                a00 += r00
+                a01 += r01
+                a02 += r02
+                a10 += r10
+                a11 += r11
+                a12 += r12
+                a20 += r20
+                a21 += r21
+                a22 += r22
+                b0 += r00 * mx + r01 * my + r02 * mz
+                b1 += r10 * mx + r11 * my + r12 * mz
+                b2 += r20 * mx + r21 * my + r22 * mz
+                nm += 1.0
+            if a_ok:
+                # the vertical in the block's first frame, for the convergence test
+                c0 += r00 * ax + r01 * ay + r02 * az
+                c1 += r10 * ax + r11 * ay + r12 * az
+                c2 += r20 * ax + r21 * ay + r22 * az
         reset = False
-        if s[_BT] >= p[_P_PERIOD]:
+        if bt >= p[_P_PERIOD]:
+            av[0], av[1], av[2] = a00, a01, a02
+            av[3], av[4], av[5] = a10, a11, a12
+            av[6], av[7], av[8] = a20, a21, a22
+            _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
             reset = _close_block(s, p, w) == 1
             _offset_in_use(s, p)
+            h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
             stale = True
         out_reset[i] = reset
         # the offset in use: the prior until the estimate has converged away from it (a magnet
@@ -840,6 +891,9 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
             # the reported 1σ changes only where a block closes or propagates (or at the start)
             _reported_std(p, s, std)
             stale = False
-        for k in range(3):
-            out_h[i, k] = s[_HOUT + k]
-            out_std[i, k] = std[k]
+        out_h[i, 0], out_h[i, 1], out_h[i, 2] = h0, h1, h2
+        out_std[i, 0], out_std[i, 1], out_std[i, 2] = std[0], std[1], std[2]
+    av[0], av[1], av[2] = a00, a01, a02
+    av[3], av[4], av[5] = a10, a11, a12
+    av[6], av[7], av[8] = a20, a21, a22
+    _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)

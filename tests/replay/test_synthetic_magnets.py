@@ -160,3 +160,30 @@ def test_bad_magnet_is_one_clear_error(kwargs, match):
     traj = syn.plan("static").trajectory
     with pytest.raises(ValueError, match=match):
         syn.simulate(traj, duration_s=1.0, rate_hz=10.0, **kwargs)
+
+
+def test_the_inhomogeneous_field_follows_the_position_through_its_gradient():
+    # the world field at the body's position is the Earth field plus G p, G symmetric and
+    # traceless (a source-free field), and an ideal magnetometer sees it rotated into the body
+    rec = syn.generate("inhomogeneous-field", seed=3, sensor=IDEAL)
+    truth = rec.meta["truth"]
+    g = np.asarray(rec.meta["mag_gradient_ut_m"])
+    np.testing.assert_allclose(g, g.T, atol=1e-12)
+    assert abs(np.trace(g)) < 1e-9 and 2.0 <= np.linalg.norm(g) <= 6.0
+    p = truth["position_world_m"]
+    np.testing.assert_allclose(truth["mag_world_ut"], EARTH_UT + p @ g.T, atol=1e-9)
+    np.testing.assert_allclose(rec.mag, as_scipy(rec.quat).inv().apply(EARTH_UT + p @ g.T),
+                               atol=1e-9)  # fmt: skip
+    # it moves through metres of it: the field's norm changes by µT, with no magnet on the body
+    assert np.ptp(p, axis=0).max() > 1.0
+    assert np.ptp(np.linalg.norm(truth["mag_world_ut"], axis=1)) > 0.5
+    assert truth.get("mag_hard_iron_ut") is None or not np.any(truth["mag_hard_iron_ut"])
+
+
+def test_a_gradient_needs_a_position_and_a_3x3_shape():
+    plan = syn.plan("slow-rotation", seed=0)
+    with pytest.raises(ValueError, match="position"):
+        dataclasses.replace(plan, mag_gradient_ut_m=np.eye(3)).record()
+    plan = syn.plan("translation", seed=0)
+    with pytest.raises(ValueError, match=r"mag_gradient_ut_m must be a finite \(3, 3\)"):
+        dataclasses.replace(plan, mag_gradient_ut_m=np.eye(2)).record()
