@@ -36,6 +36,7 @@ sys.path.insert(0, str(ROOT))
 from benchmarks import _markdown
 from drivers.units import G as G0
 from estimator import OrientationFilter, smooth
+from estimator.filter import HARD_IRON_DEFAULT
 from replay import synthetic
 from replay.metrics import rmse_deg
 from replay.recording import Recording
@@ -91,7 +92,7 @@ class Row:
     edit: Callable[[synthetic.Plan], synthetic.Plan] | None = None
     gaps: int = 0  # spans of 0.2-1 s cut out of the recording after sampling
     magnet_removed: bool = False  # the magnetometer corrected with the true magnet (a floor)
-    hard_iron: bool = False  # ours with its online hard-iron estimate (off by default)
+    hard_iron: bool = HARD_IRON_DEFAULT  # ours with its online hard-iron estimate (the default)
 
 
 def _only(frame: str):
@@ -167,7 +168,7 @@ def make_recording(row: Row, seed: int, duration_s: float | None) -> Recording:
     return _cut_gaps(rec, row.gaps, seed) if row.gaps else rec
 
 
-def _ours(rec: Recording, hard_iron: bool = False) -> dict[str, np.ndarray]:
+def _ours(rec: Recording, hard_iron: bool = HARD_IRON_DEFAULT) -> dict[str, np.ndarray]:
     """Ours at the defaults; with hard_iron, the 9D runs learn the magnet online (the mode for a
     robot known to carry one: docs/filter.md)."""
     return {
@@ -203,7 +204,7 @@ COLUMNS = (
 )
 
 
-def score(rec: Recording, hard_iron: bool = False) -> dict[str, dict[str, float]]:
+def score(rec: Recording, hard_iron: bool = HARD_IRON_DEFAULT) -> dict[str, dict[str, float]]:
     """{column: {"ours": RMSE °, "vqf": RMSE °}} for one recording (ours' 9D runs with its
     hard-iron estimate if hard_iron)."""
     scored = np.ones(rec.t.size, dtype=bool) if rec.movement is None else rec.movement.copy()
