@@ -530,9 +530,7 @@ def _close_block(s, p, w):
     S = w[2, :3, :3]
     for i in range(3):
         for j in range(3):
-            S[i, j] = (
-                PHt[i, j] + A[i, 0] * PHt[3, j] + A[i, 1] * PHt[4, j] + A[i, 2] * PHt[5, j]
-            )
+            S[i, j] = PHt[i, j] + A[i, 0] * PHt[3, j] + A[i, 1] * PHt[4, j] + A[i, 2] * PHt[5, j]
         S[i, i] += rr
     Si = w[2, 3:, :3]
     _inv3(S, Si)
@@ -546,16 +544,22 @@ def _close_block(s, p, w):
         s[_LASTOK] = 0.0
         if s[_REJ_T] >= p[_P_REJ_T]:
             # the world field changed: re-take f from this block given h, keep h
-            Phh = P[3:, 3:].copy()
-            fnew = y - A @ x[3:]
-            cross = -A @ Phh
-            Pff = rr * np.eye(3) + A @ Phh @ A.T
+            cross = w[4, :3, :3]  # −A P_hh, the new f's covariance with h
             for i in range(3):
-                x[i] = fnew[i]
+                x[i] = y[i] - (A[i, 0] * x[3] + A[i, 1] * x[4] + A[i, 2] * x[5])
                 for j in range(3):
-                    P[i, j] = Pff[i, j]
+                    cross[i, j] = -(
+                        A[i, 0] * P[3, 3 + j] + A[i, 1] * P[4, 3 + j] + A[i, 2] * P[5, 3 + j]
+                    )
+            for i in range(3):
+                for j in range(3):
+                    # P_ff = R + A P_hh Aᵀ = R − cross Aᵀ
+                    P[i, j] = -(
+                        cross[i, 0] * A[j, 0] + cross[i, 1] * A[j, 1] + cross[i, 2] * A[j, 2]
+                    )
                     P[i, 3 + j] = cross[i, j]
                     P[3 + j, i] = cross[i, j]
+                P[i, i] += rr
             _store_p(s, P)
             s[_REJ_T] = 0.0
             s[_RETAKE_T] = 0.0

@@ -153,8 +153,9 @@ def test_chunks_state_and_status(slow):
     np.testing.assert_array_equal(h, one.mag_hard_iron[-1])
     st = f.hard_iron.status
     assert st["converged"] and st["heading_resets"] >= 1 and len(st["h"]) == 3
-    assert "hard_iron" in f.state
-    assert "hard_iron" not in OrientationFilter().state  # off by default (README: BROAD)
+    assert f.state["hard_iron"] is not None
+    assert OrientationFilter().state["hard_iron"] is not None  # on by default
+    assert OrientationFilter(hard_iron=False).state["hard_iron"] is None
     assert OrientationFilter(hard_iron=False).update(slow.t[:5], slow.gyr[:5], slow.acc[:5],
                                                      mag[:5]).mag_hard_iron is None  # fmt: skip
 
@@ -255,3 +256,82 @@ def test_a_ground_robot_keeps_the_vertical_it_cannot_learn():
     err = est.mag_hard_iron[-1] - rec.meta["truth"]["mag_offset_ut"][-1]
     assert np.all(np.abs(err[:2]) < 3 * est.mag_hard_iron_std[-1, :2])
     assert est.mag_hard_iron_std[-1, 2] > abs(err[2]) / 3
+
+
+@pytest.mark.parametrize("ratio,seed", [(0.3, 0), (3.0, 2)])
+def test_at_the_defaults_a_magnet_on_the_robot_is_learned(slow, ratio, seed):
+    # no keyword: the estimate is on, declares the magnet, and heading converges after the
+    # first turn, causal and offline (the default was off: 17-60° on these)
+    mag, h_true = _with_iron(slow, ratio, seed)
+    mask = _after_first_turn(slow)
+    f = OrientationFilter()
+    est = f.update(slow.t, slow.gyr, slow.acc, mag)
+    assert f.hard_iron.detected
+    assert _heading_rmse_deg(est.quat, slow.quat, mask) < 3.0
+    assert _heading_rmse_deg(smooth(slow.t, slow.gyr, slow.acc, mag).quat, slow.quat, mask) < 3.0
+    assert np.linalg.norm(est.mag_hard_iron[-1] - h_true) < 0.06 * synthetic.MAG_FIELD_UT
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_an_inhomogeneous_field_is_no_magnet(seed):
+    # the body walked through metres of a field with a 2-6 µT/m gradient, no magnet on it:
+    # the field seen in the body changes with place, which an offset estimate partly absorbs
+    # (before, a "magnet" was declared on every seed). Not declared, the output is the
+    # filter's without the estimate, sample for sample, causal and offline
+    rec = synthetic.generate("inhomogeneous-field", seed=seed)
+    f = OrientationFilter()
+    on = f.update(rec.t, rec.gyr, rec.acc, rec.mag)
+    assert not f.hard_iron.detected and f.hard_iron.status["heading_resets"] == 0
+    off = OrientationFilter(hard_iron=False).update(rec.t, rec.gyr, rec.acc, rec.mag)
+    np.testing.assert_array_equal(on.quat, off.quat)
+    np.testing.assert_array_equal(on.mag_hard_iron, 0.0)
+    np.testing.assert_array_equal(
+        smooth(rec.t, rec.gyr, rec.acc, rec.mag).quat,
+        smooth(rec.t, rec.gyr, rec.acc, rec.mag, hard_iron=False).quat,
+    )
+
+
+def test_the_norm_test_tells_a_magnet_from_a_field_that_changes_with_place(slow):
+    # the statistic behind the detection: the variance of |m − h|² over the accepted blocks
+    # against that of |m − h₀|². A magnet's offset is what makes |m| change with orientation,
+    # so subtracting it collapses the spread; in an inhomogeneous field it does not
+    mag, _ = _with_iron(slow, 0.3, 0)
+    hi = HardIronEstimator()
+    hi.update(slow.t, slow.gyr, mag, slow.acc)
+    assert hi.norm_ratio < 0.05 and hi.whole_log_offset
+    rec = synthetic.generate("inhomogeneous-field", seed=1)
+    hi = HardIronEstimator()
+    hi.update(rec.t, rec.gyr, rec.mag, rec.acc)
+    assert hi.norm_ratio > 0.25 and not hi.whole_log_offset
+
+
+def test_a_state_saved_before_the_estimate_was_on_by_default_continues(slow):
+    # a filter state of the previous release has no "hard_iron" key (it ran without one): it
+    # loads with a fresh estimate that changes nothing until it declares a magnet; a state
+    # saved with the estimate off says so (None) and stays off
+    f = OrientationFilter(hard_iron=False)
+    f.update(slow.t[:3000], slow.gyr[:3000], slow.acc[:3000], slow.mag[:3000])
+    old = json.loads(json.dumps(f.state))
+    assert old.pop("hard_iron") is None
+    g = OrientationFilter.from_state(old)
+    assert g.hard_iron is not None and not g.hard_iron.detected
+    a = f.update(slow.t[3000:], slow.gyr[3000:], slow.acc[3000:], slow.mag[3000:])
+    b = g.update(slow.t[3000:], slow.gyr[3000:], slow.acc[3000:], slow.mag[3000:])
+    np.testing.assert_array_equal(b.quat, a.quat)
+    assert np.all(np.isfinite(b.mag_hard_iron))
+    assert OrientationFilter.from_state(json.loads(json.dumps(f.state))).hard_iron is None
+
+
+def test_a_state_saved_before_the_norm_test_loads(slow):
+    # 89 numbers (before the norm test's moments): the moments start empty, the rest as saved
+    mag, _ = _with_iron(slow, 1.5, 1)
+    hi = HardIronEstimator()
+    hi.update(slow.t[:3000], slow.gyr[:3000], mag[:3000], slow.acc[:3000])
+    old = hi.state
+    old["vector"] = old["vector"][:89]
+    back = HardIronEstimator()
+    back.load_state(json.loads(json.dumps(old)))
+    np.testing.assert_array_equal(back.h, hi.h)
+    assert back.norm_ratio == 1.0  # no spread on record yet
+    out = back.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
+    assert np.all(np.isfinite(out.h)) and back.detected == hi.detected
