@@ -563,9 +563,6 @@ def _close_block(s, p, w):
             _store_p(s, P)
             s[_REJ_T] = 0.0
             s[_RETAKE_T] = 0.0
-            # the blocks before are of another field (or another magnet): the norm test restarts
-            for k in range(_NMOM):
-                s[_MOM + k] = 0.0
         else:
             s[_RETAKE_T] += s[_BT]
         return 0
