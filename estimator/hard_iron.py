@@ -18,6 +18,12 @@ changes f in a way the rotation does not explain); after `reject_time_s` of such
 re-taken from the measurement, keeping h. The scale of every tolerance is the norm of the first
 sample (the unit is the user's).
 
+Until a magnet is declared the offset in use is the prior (the output is as without the
+estimate). Declared needs, besides a converged estimate away from the prior, a size no
+calibration residual has (`detect_norm_rel` of the field) and that the estimate explains why the
+field's norm changes with orientation (`norm_ratio`: |m − h| constant where |m| is not); an
+inhomogeneous world field moved through shifts the estimate by a few µT but passes neither.
+
 `HardIronEstimator` is plain data around a compiled per-chunk kernel; `OrientationFilter` and
 `smooth` feed it and subtract its estimate from the magnetometer before the filter sees it.
 """

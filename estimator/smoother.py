@@ -41,8 +41,9 @@ def smooth(
         mag: (N, 3) in any consistent unit, or None.
         calibration: as `OrientationFilter`'s.
         hard_iron: as `OrientationFilter`'s. Offline the hard iron is estimated over the whole
-            log first and its final value (a constant offset fixed to the
-            body) subtracted from every sample.
+            log first and its final value (a constant offset fixed to the body) subtracted from
+            every sample, if a magnet was declared and that offset explains the field's norm
+            over the whole log (`HardIronEstimator.whole_log_offset`); else nothing is.
         **params: `FilterParams` fields.
     """
     t, gyr, acc, mag = check_inputs(t, gyr, acc, mag)
