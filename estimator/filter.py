@@ -124,7 +124,9 @@ class OrientationFilter:
         if self.hard_iron is None or mag is None:
             return self._run(t, gyr, acc, mag)
         hi = self.hard_iron.update(t, gyr, mag, acc)
-        mag = mag - hi.h
+        if self.hard_iron.detected or self.hard_iron.prior_nonzero:
+            mag = mag - hi.h
+        # else the offset in use was the prior 0 throughout (a declaration is for good)
         # where the hard-iron estimate converged away from what the heading was taken with, the
         # heading is taken afresh from the corrected field (the chunk is split there: the same
         # result as any other chunking)

@@ -266,6 +266,13 @@ class HardIronEstimator:
         return bool(self._s[_NRESET] > 0)
 
     @property
+    def prior_nonzero(self) -> bool:
+        """True if the prior offset (a seed) is not 0."""
+        if self._seed is not None and np.any(self._seed[0]):
+            return True
+        return bool(np.any(self._s[_H0 : _H0 + 3]))
+
+    @property
     def norm_ratio(self) -> float:
         """Var|y − h|² / Var|y − h₀|² over every accepted block so far (y a block's mean field,
         h the estimate, h₀ the prior): how much of the field norm's spread the estimate
@@ -443,10 +450,10 @@ def _inv3(a, out):
     out[2, 0] = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
     out[2, 1] = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
     out[2, 2] = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-    det = a[0, 0] * out[0, 0] + a[0, 1] * out[1, 0] + a[0, 2] * out[2, 0]
+    inv_det = 1.0 / (a[0, 0] * out[0, 0] + a[0, 1] * out[1, 0] + a[0, 2] * out[2, 0])
     for i in range(3):
         for j in range(3):
-            out[i, j] /= det
+            out[i, j] *= inv_det
 
 
 @kernel
@@ -518,10 +525,11 @@ def _close_block(s, p, w):
     A = w[0, :3, :3]  # the mean rotation: ȳ = f + A h
     y = w[0, 3, :3]
     nu = w[0, 4, :3]
+    inv_n = 1.0 / n
     for i in range(3):
         for j in range(3):
-            A[i, j] = s[_A + 3 * i + j] / n
-        y[i] = s[_B + i] / n
+            A[i, j] = s[_A + 3 * i + j] * inv_n
+        y[i] = s[_B + i] * inv_n
     for i in range(3):
         nu[i] = y[i] - s[_X + i] - (A[i, 0] * s[_X + 3] + A[i, 1] * s[_X + 4] + A[i, 2] * s[_X + 5])
     x = s[_X : _X + 6]  # views: written in place
@@ -589,19 +597,27 @@ def _close_block(s, p, w):
         _consider_h(K)
     for i in range(6):
         x[i] += K[i, 0] * nu[0] + K[i, 1] * nu[1] + K[i, 2] * nu[2]
-    # P ← P − K Mᵀ − M Kᵀ + K S Kᵀ with M = P Hᵀ: the Joseph form (I − K H) P (I − K H)ᵀ +
-    # K R Kᵀ multiplied out, right for the Schmidt gain too; the upper triangle, mirrored
-    KS = w[4, :, :3]
-    for i in range(6):
-        for j in range(3):
-            KS[i, j] = K[i, 0] * S[0, j] + K[i, 1] * S[1, j] + K[i, 2] * S[2, j]
-    for i in range(6):
-        for j in range(i, 6):
-            v = P[i, j]
-            for m in range(3):
-                v += KS[i, m] * K[j, m] - K[i, m] * PHt[j, m] - PHt[i, m] * K[j, m]
-            P[i, j] = v
-            P[j, i] = v
+    if s[_RETAKE_T] < p[_P_QUIET_T]:
+        # the Schmidt gain: P ← P − K Mᵀ − M Kᵀ + K S Kᵀ with M = P Hᵀ (the Joseph form
+        # (I − K H) P (I − K H)ᵀ + K R Kᵀ multiplied out, right for any gain)
+        KS = w[4, :, :3]
+        for i in range(6):
+            for j in range(3):
+                KS[i, j] = K[i, 0] * S[0, j] + K[i, 1] * S[1, j] + K[i, 2] * S[2, j]
+        for i in range(6):
+            for j in range(i, 6):
+                v = P[i, j]
+                for m in range(3):
+                    v += KS[i, m] * K[j, m] - K[i, m] * PHt[j, m] - PHt[i, m] * K[j, m]
+                P[i, j] = v
+                P[j, i] = v
+    else:
+        # the optimal gain K = M S⁻¹: the same reduces to P − K Mᵀ (upper triangle, mirrored)
+        for i in range(6):
+            for j in range(i, 6):
+                v = P[i, j] - (K[i, 0] * PHt[j, 0] + K[i, 1] * PHt[j, 1] + K[i, 2] * PHt[j, 2])
+                P[i, j] = v
+                P[j, i] = v
     _store_p(s, P)
     # convergence, judged across the vertical (the part of h that moves heading)
     g0, g1, g2 = s[_ACC], s[_ACC + 1], s[_ACC + 2]
