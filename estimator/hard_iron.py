@@ -70,9 +70,10 @@ _HOUT = 86  # 3: the offset in use (`_offset_in_use`)
 _MOM = 89  # 18: windowed (weights decay with ref_time_s)
 _MOMC = 107  # 18: cumulative
 _NMOM = 18
-_NS = 125
+_STD = 125  # 3: the reported 1σ as of the last block (`_reported_std`; 0: not yet computed)
+_NS = 128
 _NS_V1 = 82  # a state saved before _RETAKE_T, _H0 and _HOUT: completed on load
-_NS_V2 = 89  # a state saved before the moments: they start empty on load
+_NS_V2 = 89  # a state saved before the moments and _STD: they start empty on load
 
 _NW = 7  # 6×6 scratch planes for the per-block algebra (`_close_block`, `_propagate`)
 _NEVER = 1e9  # s: the _RETAKE_T of a state that never re-took f
@@ -252,10 +253,13 @@ class HardIronEstimator:
 
     @property
     def std(self) -> np.ndarray:
-        """(3,) the 1σ of `h`'s error: the estimate's own (P), the soft iron's consider term
-        (soft_rel × the field) and, while the prior is in use, its distance from the estimate."""
+        """(3,) the 1σ of `h`'s error as of the last block: the estimate's own (P), the soft
+        iron's consider term (soft_rel × the field) and, while the prior is in use, its
+        distance from the estimate."""
         if self._s[_INIT] <= 0:
             return np.full(3, np.nan)
+        if np.any(self._s[_STD : _STD + 3]):
+            return self._s[_STD : _STD + 3].copy()  # as in the last sample's output
         out = np.empty(3)
         _reported_std(self._p, self._s, out)
         return out
@@ -470,6 +474,14 @@ def _consider_h(K):
 
 
 @kernel
+def _one_minus_exp(x):
+    """1 − e^(−x) for x ≥ 0, by its series where x < 0.05 (x is a block over 20 s: 0.0025)."""
+    if x < 0.05:
+        return x * (1.0 - x * (0.5 - x * (1.0 / 6.0 - x / 24.0)))
+    return 1.0 - math.exp(-x)
+
+
+@kernel
 def _add_moments(s, base, decay, y):
     """Fold the block mean y (3,) into the moments at s[base:] after weighting the old by decay."""
     u = y[0] * y[0] + y[1] * y[1] + y[2] * y[2]
@@ -582,7 +594,7 @@ def _close_block(s, p, w):
         return 0
     s[_REJ_T] = 0.0
     s[_LASTOK] = 1.0
-    _add_moments(s, _MOM, math.exp(-s[_BT] / p[_P_REF_T]), y)
+    _add_moments(s, _MOM, 1.0 - _one_minus_exp(s[_BT] / p[_P_REF_T]), y)
     if s[_QUIET_T] >= p[_P_QUIET_T]:
         # the whole log's test leaves out the blocks soon after a gated one: a world-fixed
         # disturbance a second long is re-taken as the field and accepted from then on
@@ -647,7 +659,7 @@ def _close_block(s, p, w):
         s[_REF_N] = fn
         s[_REF_D] = dip
     agree = abs(fn - s[_REF_N]) < p[_P_REF_N] * s[_REF_N] and abs(dip - s[_REF_D]) < p[_P_REF_D]
-    k = 1.0 - math.exp(-s[_BT] / p[_P_REF_T])
+    k = _one_minus_exp(s[_BT] / p[_P_REF_T])
     s[_REF_N] += k * (fn - s[_REF_N])
     s[_REF_D] += k * (dip - s[_REF_D])
     u0 = x[3] - s[_HREF]
@@ -745,9 +757,9 @@ def _flush(s, q0, q1, q2, q3, a, b0, b1, b2, nm, c0, c1, c2, bt):
 def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     n = t.shape[0]
     r = np.empty((3, 3))
-    std = np.empty(3)
+    std = s[_STD : _STD + 3]  # a view: the 1σ is state, so any chunking gives the same output
     w = np.empty((_NW, 6, 6))
-    stale = True
+    stale = std[0] == 0.0 and std[1] == 0.0 and std[2] == 0.0
     # the open block's sums and the held rate live in locals here (s is written where a block
     # closes and at the end): per sample this is most of the estimator's cost
     q0, q1, q2, q3 = s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3]
@@ -854,7 +866,6 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                     _propagate(s, p, r, w)
                     _open_block(s)
                     opened = True
-                    stale = True
             if g_ok:
                 s[_G], s[_G + 1], s[_G + 2] = gx, gy, gz
         if opened:
@@ -911,7 +922,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
         # found), then the estimate. An estimate still learning would drag the heading around,
         # and one that stays near the prior is within the bias the model's errors give it
         if stale:
-            # the reported 1σ changes only where a block closes or propagates (or at the start)
+            # the reported 1σ is updated where a block closes (and at the start and after gaps)
             _reported_std(p, s, std)
             stale = False
         out_h[i, 0], out_h[i, 1], out_h[i, 2] = h0, h1, h2
