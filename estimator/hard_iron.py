@@ -71,11 +71,18 @@ _MOM = 89  # 18: windowed (weights decay with ref_time_s)
 _MOMC = 107  # 18: cumulative
 _NMOM = 18
 _STD = 125  # 3: the reported 1σ as of the last block (`_reported_std`; 0: not yet computed)
-_NS = 128
+_TL = 128  # s: block time of the last sample taken into the sums (−1: none yet)
+_NS = 129
 _NS_V1 = 82  # a state saved before _RETAKE_T, _H0 and _HOUT: completed on load
-_NS_V2 = 89  # a state saved before the moments and _STD: they start empty on load
+_NS_V2 = 89  # a state saved before the moments, _STD and _TL: they start empty on load
 
 _NW = 7  # 6×6 scratch planes for the per-block algebra (`_close_block`, `_propagate`)
+# s: the sums take a sample at most this often (every sample up to 200 Hz; BROAD's 286 Hz and
+# 400 Hz every 2nd, 1 kHz every 5th): the block model R_0k (m_k − h) = f_0 holds for any subset,
+# the block's noise is mostly the floor (floor_rel, not averaged), and the sums are the per-sample
+# cost; the rotation is still integrated over every sample. Every 3rd at 400 Hz (7.5 ms) was
+# tried: fast rotation with 0.3x, causal heading 1.48° → 2.89°
+_SUM_DT = 0.0045  # 90% of 5 ms, so that 400 Hz with jitter takes every 2nd
 _NEVER = 1e9  # s: the _RETAKE_T of a state that never re-took f
 
 # ---- parameter vector slots
@@ -383,6 +390,7 @@ def _open_block(s):
     s[_N] = 0.0
     s[_BT] = 0.0
     s[_CLOSED] = 0.0
+    s[_TL] = -1.0
 
 
 @kernel
@@ -770,6 +778,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     nm = s[_N]
     c0, c1, c2 = s[_ACC], s[_ACC + 1], s[_ACC + 2]
     bt = s[_BT]
+    tl = s[_TL]
     h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
     av = np.empty(9)
     for i in range(n):
@@ -875,10 +884,12 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
             nm = 0.0
             c0 = c1 = c2 = 0.0
             bt = 0.0
+            tl = -1.0
         ax, ay, az = acc[i, 0], acc[i, 1], acc[i, 2]
         a_ok = ax - ax == 0.0 and ay - ay == 0.0 and az - az == 0.0
-        if m_ok or a_ok:
+        if (m_ok or a_ok) and bt - tl >= _SUM_DT:
             # R(q), the rotation body-now -> the block's first body frame
+            tl = bt
             r00 = 1 - 2 * (q2 * q2 + q3 * q3)
             r01 = 2 * (q1 * q2 - q0 * q3)
             r02 = 2 * (q1 * q3 + q0 * q2)
@@ -931,3 +942,4 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     av[3], av[4], av[5] = a10, a11, a12
     av[6], av[7], av[8] = a20, a21, a22
     _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
+    s[_TL] = tl
