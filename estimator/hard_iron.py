@@ -779,6 +779,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     c0, c1, c2 = s[_ACC], s[_ACC + 1], s[_ACC + 2]
     bt = s[_BT]
     tl = s[_TL]
+    tp, w0, w1, w2 = s[_T], s[_G], s[_G + 1], s[_G + 2]  # last time and held rate
     h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
     av = np.empty(9)
     for i in range(n):
@@ -812,9 +813,9 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                     s[_P + k * 7] += (p[_P_NOISE] * sc) ** 2
                 s[_INIT] = 1.0
                 s[_QUIET_T] = 0.0  # a disturbance may be on from the start
-                s[_T] = ti
+                tp = ti
                 if g_ok:
-                    s[_G], s[_G + 1], s[_G + 2] = gx, gy, gz
+                    w0, w1, w2 = gx, gy, gz
                 _open_block(s)
                 opened = True
                 h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
@@ -825,8 +826,8 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                 out_reset[i] = False
                 continue
         else:
-            dt = ti - s[_T]
-            s[_T] = ti
+            dt = ti - tp
+            tp = ti
             if not dt > 0.0:
                 dt = 0.0
             if dt > p[_P_GAP]:
@@ -850,9 +851,9 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                 # the rotation over dt with the held rate (that of the previous valid sample):
                 # q ← q ⊗ Exp(ω dt), cos(θ/2) and sin(θ/2)/θ by their series below 0.1 rad
                 # (next terms < 1e-10; no renormalisation: q restarts at 1 every block)
-                ex = s[_G] * dt
-                ey = s[_G + 1] * dt
-                ez = s[_G + 2] * dt
+                ex = w0 * dt
+                ey = w1 * dt
+                ez = w2 * dt
                 e2 = ex * ex + ey * ey + ez * ez
                 if e2 < 0.01:
                     cc = 1.0 - e2 * (0.125 - e2 / 384.0)
@@ -876,7 +877,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                     _open_block(s)
                     opened = True
             if g_ok:
-                s[_G], s[_G + 1], s[_G + 2] = gx, gy, gz
+                w0, w1, w2 = gx, gy, gz
         if opened:
             q0, q1, q2, q3 = 1.0, 0.0, 0.0, 0.0
             a00 = a01 = a02 = a10 = a11 = a12 = a20 = a21 = a22 = 0.0
@@ -928,7 +929,8 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
             _offset_in_use(s, p)
             h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
             stale = True
-        out_reset[i] = reset
+        if reset:  # the output starts all False
+            out_reset[i] = True
         # the offset in use: the prior until the estimate has converged away from it (a magnet
         # found), then the estimate. An estimate still learning would drag the heading around,
         # and one that stays near the prior is within the bias the model's errors give it
@@ -943,3 +945,4 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     av[6], av[7], av[8] = a20, a21, a22
     _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
     s[_TL] = tl
+    s[_T], s[_G], s[_G + 1], s[_G + 2] = tp, w0, w1, w2
