@@ -8,7 +8,7 @@ soft-iron matrix (2% 1σ per element), m' = S m + h, so the exact hard iron is S
 offset) + h. Heading RMSE (BROAD's metric) is over the samples after the first full turn (the
 truth's accumulated rotation angle reaches 360°). Prints one row per scenario and ratio (mean over
 seeds), with ours/VQF ratios, and the hard-iron estimate's final error against its 1σ. Ours is
-run at the defaults (the estimate on); "estimate off" is `hard_iron=False`.
+run with `hard_iron=True` (off by default: docs/filter.md); "estimate off" is the default.
 """
 
 from __future__ import annotations
@@ -72,10 +72,10 @@ def run_one(scenario: str, seed: int, ratio: float) -> dict[str, float]:
     rec = synthetic.generate(scenario, seed=seed)
     mag, h_true = with_hard_iron(rec, ratio, seed)
     mask = after_first_turn(rec)
-    f = OrientationFilter()
+    f = OrientationFilter(hard_iron=True)
     est = f.update(rec.t, rec.gyr, rec.acc, mag)
     off = OrientationFilter(hard_iron=False).update(rec.t, rec.gyr, rec.acc, mag)
-    sm = smooth(rec.t, rec.gyr, rec.acc, mag)
+    sm = smooth(rec.t, rec.gyr, rec.acc, mag, hard_iron=True)
     err = est.mag_hard_iron[-1] - h_true[-1]
     return {
         "ours": heading_rmse_deg(est.quat, rec.quat, mask),

@@ -92,7 +92,7 @@ class Row:
     edit: Callable[[synthetic.Plan], synthetic.Plan] | None = None
     gaps: int = 0  # spans of 0.2-1 s cut out of the recording after sampling
     magnet_removed: bool = False  # the magnetometer corrected with the true magnet (a floor)
-    hard_iron: bool = HARD_IRON_DEFAULT  # ours with its online hard-iron estimate (the default)
+    hard_iron: bool = HARD_IRON_DEFAULT  # ours with its online hard-iron estimate (default: off)
 
 
 def _only(frame: str):

@@ -13,9 +13,10 @@ from ._kernel import run as _run
 from .hard_iron import HardIronEstimator
 from .params import FilterParams, make_params
 
-HARD_IRON_DEFAULT = True
-# on by default since it declares a magnet only where one explains the field (docs/filter.md, "A
-# magnet on the robot"); until then the offset in use is the prior and the output is the same
+HARD_IRON_DEFAULT = False
+# off by default: with the norm test it declares no magnet on BROAD (the output is then the same
+# as without it), but it costs 9D throughput (1.42-1.48x VQF with it, 1.5x is the target: docs/
+# filter.md, "A magnet on the robot")
 
 _STATE_VERSION = 6
 # version 6 saves the fields by name (`_layout.SAVED`); versions 2-5 saved a flat vector,
@@ -252,7 +253,7 @@ class OrientationFilter:
             "params": self.params.to_dict(),
             "fields": state_fields(self._f),
         }
-        # None when off: a state without the key was saved before the estimate was on by default
+        # None when off (a state without the key takes the default: older releases wrote none)
         out["hard_iron"] = None if self.hard_iron is None else self.hard_iron.state
         return out
 
@@ -283,8 +284,8 @@ class OrientationFilter:
             raise ValueError(f"state['params']: {exc}") from None
         check_state_values(values, params.vector())
         if "hard_iron" not in state:
-            # saved before the estimate was on by default (it ran without one): it starts now,
-            # from the calibration's prior, and changes nothing until it declares a magnet
+            # saved by a release that wrote no key when off: the default (a fresh estimate, from
+            # the calibration's prior, that changes nothing until it declares a magnet, if on)
             hard_iron = make_hard_iron(HARD_IRON_DEFAULT, self.calibration)
         elif state["hard_iron"] is None:
             hard_iron = None

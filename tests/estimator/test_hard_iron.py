@@ -154,8 +154,7 @@ def test_chunks_state_and_status(slow):
     st = f.hard_iron.status
     assert st["converged"] and st["heading_resets"] >= 1 and len(st["h"]) == 3
     assert f.state["hard_iron"] is not None
-    assert OrientationFilter().state["hard_iron"] is not None  # on by default
-    assert OrientationFilter(hard_iron=False).state["hard_iron"] is None
+    assert OrientationFilter().state["hard_iron"] is None  # off by default (docs/filter.md)
     assert OrientationFilter(hard_iron=False).update(slow.t[:5], slow.gyr[:5], slow.acc[:5],
                                                      mag[:5]).mag_hard_iron is None  # fmt: skip
 
@@ -259,16 +258,17 @@ def test_a_ground_robot_keeps_the_vertical_it_cannot_learn():
 
 
 @pytest.mark.parametrize("ratio,seed", [(0.3, 0), (3.0, 2)])
-def test_at_the_defaults_a_magnet_on_the_robot_is_learned(slow, ratio, seed):
-    # no keyword: the estimate is on, declares the magnet, and heading converges after the
-    # first turn, causal and offline (the default was off: 17-60° on these)
+def test_a_magnet_on_the_robot_is_declared_and_learned(slow, ratio, seed):
+    # the estimate declares the magnet (the size and norm tests pass), and heading converges
+    # after the first turn, causal and offline (the offset is used over the whole log)
     mag, h_true = _with_iron(slow, ratio, seed)
     mask = _after_first_turn(slow)
-    f = OrientationFilter()
+    f = OrientationFilter(hard_iron=True)
     est = f.update(slow.t, slow.gyr, slow.acc, mag)
-    assert f.hard_iron.detected
+    assert f.hard_iron.detected and f.hard_iron.whole_log_offset
     assert _heading_rmse_deg(est.quat, slow.quat, mask) < 3.0
-    assert _heading_rmse_deg(smooth(slow.t, slow.gyr, slow.acc, mag).quat, slow.quat, mask) < 3.0
+    sm = smooth(slow.t, slow.gyr, slow.acc, mag, hard_iron=True)
+    assert _heading_rmse_deg(sm.quat, slow.quat, mask) < 3.0
     assert np.linalg.norm(est.mag_hard_iron[-1] - h_true) < 0.06 * synthetic.MAG_FIELD_UT
 
 
@@ -279,14 +279,14 @@ def test_an_inhomogeneous_field_is_no_magnet(seed):
     # (before, a "magnet" was declared on every seed). Not declared, the output is the
     # filter's without the estimate, sample for sample, causal and offline
     rec = synthetic.generate("inhomogeneous-field", seed=seed)
-    f = OrientationFilter()
+    f = OrientationFilter(hard_iron=True)
     on = f.update(rec.t, rec.gyr, rec.acc, rec.mag)
     assert not f.hard_iron.detected and f.hard_iron.status["heading_resets"] == 0
     off = OrientationFilter(hard_iron=False).update(rec.t, rec.gyr, rec.acc, rec.mag)
     np.testing.assert_array_equal(on.quat, off.quat)
     np.testing.assert_array_equal(on.mag_hard_iron, 0.0)
     np.testing.assert_array_equal(
-        smooth(rec.t, rec.gyr, rec.acc, rec.mag).quat,
+        smooth(rec.t, rec.gyr, rec.acc, rec.mag, hard_iron=True).quat,
         smooth(rec.t, rec.gyr, rec.acc, rec.mag, hard_iron=False).quat,
     )
 
@@ -305,21 +305,23 @@ def test_the_norm_test_tells_a_magnet_from_a_field_that_changes_with_place(slow)
     assert hi.norm_ratio > 0.25 and not hi.whole_log_offset
 
 
-def test_a_state_saved_before_the_estimate_was_on_by_default_continues(slow):
-    # a filter state of the previous release has no "hard_iron" key (it ran without one): it
-    # loads with a fresh estimate that changes nothing until it declares a magnet; a state
-    # saved with the estimate off says so (None) and stays off
+def test_a_state_without_the_estimators_key_continues_at_the_default(slow):
+    # a filter state of the previous release has no "hard_iron" key when it ran without one:
+    # it loads with the default (off) and continues as the filter it came from; a state saved
+    # now says None when off, and carries the estimate when on
     f = OrientationFilter(hard_iron=False)
     f.update(slow.t[:3000], slow.gyr[:3000], slow.acc[:3000], slow.mag[:3000])
     old = json.loads(json.dumps(f.state))
     assert old.pop("hard_iron") is None
     g = OrientationFilter.from_state(old)
-    assert g.hard_iron is not None and not g.hard_iron.detected
+    assert g.hard_iron is None
     a = f.update(slow.t[3000:], slow.gyr[3000:], slow.acc[3000:], slow.mag[3000:])
     b = g.update(slow.t[3000:], slow.gyr[3000:], slow.acc[3000:], slow.mag[3000:])
     np.testing.assert_array_equal(b.quat, a.quat)
-    assert np.all(np.isfinite(b.mag_hard_iron))
-    assert OrientationFilter.from_state(json.loads(json.dumps(f.state))).hard_iron is None
+    on = OrientationFilter(hard_iron=True)
+    on.update(slow.t[:3000], slow.gyr[:3000], slow.acc[:3000], slow.mag[:3000])
+    back = OrientationFilter.from_state(json.loads(json.dumps(on.state)))
+    assert back.hard_iron is not None and back.state == json.loads(json.dumps(on.state))
 
 
 def test_a_state_saved_before_the_norm_test_loads(slow):
