@@ -277,6 +277,13 @@ class HardIronEstimator:
         return bool(self._s[_NRESET] > 0)
 
     @property
+    def prior(self) -> np.ndarray:
+        """(3,) the prior offset (the seed, or 0)."""
+        if self._seed is not None and not self._s[_INIT] > 0:
+            return self._seed[0].copy()
+        return self._s[_H0 : _H0 + 3].copy()
+
+    @property
     def prior_nonzero(self) -> bool:
         """True if the prior offset (a seed) is not 0."""
         if self._seed is not None and np.any(self._seed[0]):

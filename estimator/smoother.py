@@ -61,9 +61,15 @@ def smooth(
         h = np.broadcast_to(hi.h, (n, 3))
         std = np.broadcast_to(hi.std, (n, 3))
         # the final estimate is subtracted from every sample only if the same offset held over
-        # the whole log (a magnet on for part of it would be subtracted where it was not)
-        if np.all(np.isfinite(h[:1])) and hi.whole_log_offset:
-            mag = mag - h
+        # the whole log (a magnet on for part of it would be subtracted where it was not);
+        # otherwise the prior is, and is reported, its 1σ carrying its distance from the estimate
+        if np.all(np.isfinite(h[:1])):
+            if not hi.whole_log_offset:
+                h0 = hi.prior
+                std = np.broadcast_to(np.sqrt(hi.std**2 + (hi.h - h0) ** 2), (n, 3))
+                h = np.broadcast_to(h0, (n, 3))
+            if np.any(h[0]):
+                mag = mag - h
     est = _smooth(fwd, t, gyr, acc, mag)
     if hi is not None:
         est.mag_hard_iron, est.mag_hard_iron_std = (
