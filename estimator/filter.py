@@ -14,6 +14,9 @@ from .hard_iron import HardIronEstimator
 from .params import FilterParams, make_params
 
 HARD_IRON_DEFAULT = False
+# off by default: with the norm test it declares no magnet on BROAD (the output is then the same
+# as without it), but it costs 9D throughput (1.42-1.48x VQF with it, 1.5x is the target: docs/
+# filter.md, "A magnet on the robot")
 
 _STATE_VERSION = 6
 # version 6 saves the fields by name (`_layout.SAVED`); versions 2-5 saved a flat vector,
@@ -122,7 +125,9 @@ class OrientationFilter:
         if self.hard_iron is None or mag is None:
             return self._run(t, gyr, acc, mag)
         hi = self.hard_iron.update(t, gyr, mag, acc)
-        mag = mag - hi.h
+        if self.hard_iron.detected or self.hard_iron.prior_nonzero:
+            mag = mag - hi.h
+        # else the offset in use was the prior 0 throughout (a declaration is for good)
         # where the hard-iron estimate converged away from what the heading was taken with, the
         # heading is taken afresh from the corrected field (the chunk is split there: the same
         # result as any other chunking)
@@ -248,8 +253,8 @@ class OrientationFilter:
             "params": self.params.to_dict(),
             "fields": state_fields(self._f),
         }
-        if self.hard_iron is not None:
-            out["hard_iron"] = self.hard_iron.state
+        # None when off (a state without the key takes the default: older releases wrote none)
+        out["hard_iron"] = None if self.hard_iron is None else self.hard_iron.state
         return out
 
     @state.setter
@@ -278,8 +283,13 @@ class OrientationFilter:
         except TypeError as exc:  # an unknown parameter name
             raise ValueError(f"state['params']: {exc}") from None
         check_state_values(values, params.vector())
-        hard_iron = None
-        if state.get("hard_iron") is not None:
+        if "hard_iron" not in state:
+            # saved by a release that wrote no key when off: the default (a fresh estimate, from
+            # the calibration's prior, that changes nothing until it declares a magnet, if on)
+            hard_iron = make_hard_iron(HARD_IRON_DEFAULT, self.calibration)
+        elif state["hard_iron"] is None:
+            hard_iron = None
+        else:
             hard_iron = HardIronEstimator()
             hard_iron.load_state(state["hard_iron"])
         self.hard_iron = hard_iron

@@ -18,6 +18,12 @@ changes f in a way the rotation does not explain); after `reject_time_s` of such
 re-taken from the measurement, keeping h. The scale of every tolerance is the norm of the first
 sample (the unit is the user's).
 
+Until a magnet is declared the offset in use is the prior (the output is as without the
+estimate). Declared needs, besides a converged estimate away from the prior, a size no
+calibration residual has (`detect_norm_rel` of the field) and that the estimate explains why the
+field's norm changes with orientation (`norm_ratio`: |m − h| constant where |m| is not); an
+inhomogeneous world field moved through shifts the estimate by a few µT but passes neither.
+
 `HardIronEstimator` is plain data around a compiled per-chunk kernel; `OrientationFilter` and
 `smooth` feed it and subtract its estimate from the magnetometer before the filter sees it.
 """
@@ -59,9 +65,24 @@ _QUIET_T = 81  # s since the last gated block
 _RETAKE_T = 82  # s since f was last re-taken (large before the first)
 _H0 = 83  # 3: the prior h (the seed, or 0)
 _HOUT = 86  # 3: the offset in use (`_offset_in_use`)
-_NS = 89
+# moments of the accepted blocks' mean field y, for the norm test (`_norm_ratio`): [Σw, Σw|y|²,
+# Σw|y|⁴, Σw y (3), Σw y yᵀ (9), Σw |y|² y (3)]; over the last ref_time_s, and over the whole log
+_MOM = 89  # 18: windowed (weights decay with ref_time_s)
+_MOMC = 107  # 18: cumulative
+_NMOM = 18
+_STD = 125  # 3: the reported 1σ as of the last block (`_reported_std`; 0: not yet computed)
+_TL = 128  # s: block time of the last sample taken into the sums (−1: none yet)
+_NS = 129
 _NS_V1 = 82  # a state saved before _RETAKE_T, _H0 and _HOUT: completed on load
+_NS_V2 = 89  # a state saved before the moments, _STD and _TL: they start empty on load
 
+_NW = 7  # 6×6 scratch planes for the per-block algebra (`_close_block`, `_propagate`)
+# s: the sums take a sample at most this often (every sample up to 200 Hz; BROAD's 286 Hz and
+# 400 Hz every 2nd, 1 kHz every 5th): the block model R_0k (m_k − h) = f_0 holds for any subset,
+# the block's noise is mostly the floor (floor_rel, not averaged), and the sums are the per-sample
+# cost; the rotation is still integrated over every sample. Every 3rd at 400 Hz (7.5 ms) was
+# tried: fast rotation with 0.3x, causal heading 1.48° → 2.89°
+_SUM_DT = 0.0045  # 90% of 5 ms, so that 400 Hz with jitter takes every 2nd
 _NEVER = 1e9  # s: the _RETAKE_T of a state that never re-took f
 
 # ---- parameter vector slots
@@ -82,7 +103,9 @@ _P_REF_D = 13
 _P_DETECT = 14
 _P_QUIET_T = 15
 _P_SOFT = 16
-_NP = 17
+_P_DET_NORM = 17
+_P_NORM_RATIO = 18
+_NP = 19
 
 
 @dataclass(frozen=True)
@@ -117,6 +140,15 @@ class HardIronParams:
         soft iron, f the world field in the body) is the same whenever the body is back in the
         same orientation, so it does not average away over blocks: it biases h by up to this
         fraction of the field and enters the reported 1σ as a consider term (not P).
+    detect_norm_rel: a magnet is declared only if the estimate is at least this far from the
+        prior (|h − h₀|, relative to |f|): larger than what a sensor's own calibration residual
+        and an indoor field's inhomogeneity make of it (a few µT, ≤ ~0.1 of the field), and half
+        the smallest magnet it is meant for (0.3× the field).
+    norm_ratio: ... and only if subtracting the estimate makes the field's squared norm over the
+        accepted blocks of the last ref_time_s this much less variable than subtracting the
+        prior (variance ratio): a body-fixed offset is what makes |m| change with orientation,
+        and |m − h| is then constant; a field that changes with position does not collapse so.
+        Offline the estimate is used only if the same holds over the whole log.
     ref_time_s, ref_norm_th, ref_dip_th_rad: the reset needs a block whose corrected field
         agrees in norm (relative) and dip with their low-pass (this time constant) over the
         accepted blocks since convergence: a world-fixed disturbance (which the estimate rightly
@@ -140,6 +172,8 @@ class HardIronParams:
     detect_fraction: float = 0.1
     quiet_time_s: float = 4.0
     soft_rel: float = 0.02
+    detect_norm_rel: float = 0.15
+    norm_ratio: float = 0.25
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -226,13 +260,49 @@ class HardIronEstimator:
 
     @property
     def std(self) -> np.ndarray:
-        """(3,) the 1σ of `h`'s error: the estimate's own (P), the soft iron's consider term
-        (soft_rel × the field) and, while the prior is in use, its distance from the estimate."""
+        """(3,) the 1σ of `h`'s error as of the last block: the estimate's own (P), the soft
+        iron's consider term (soft_rel × the field) and, while the prior is in use, its
+        distance from the estimate."""
         if self._s[_INIT] <= 0:
             return np.full(3, np.nan)
+        if np.any(self._s[_STD : _STD + 3]):
+            return self._s[_STD : _STD + 3].copy()  # as in the last sample's output
         out = np.empty(3)
         _reported_std(self._p, self._s, out)
         return out
+
+    @property
+    def detected(self) -> bool:
+        """True once a magnet was declared (the estimate is in use, not the prior)."""
+        return bool(self._s[_NRESET] > 0)
+
+    @property
+    def prior(self) -> np.ndarray:
+        """(3,) the prior offset (the seed, or 0)."""
+        if self._seed is not None and not self._s[_INIT] > 0:
+            return self._seed[0].copy()
+        return self._s[_H0 : _H0 + 3].copy()
+
+    @property
+    def prior_nonzero(self) -> bool:
+        """True if the prior offset (a seed) is not 0."""
+        if self._seed is not None and np.any(self._seed[0]):
+            return True
+        return bool(np.any(self._s[_H0 : _H0 + 3]))
+
+    @property
+    def norm_ratio(self) -> float:
+        """Var|y − h|² / Var|y − h₀|² over every accepted block so far (y a block's mean field,
+        h the estimate, h₀ the prior): how much of the field norm's spread the estimate
+        explains over the whole log (1 with no spread yet)."""
+        return float(_norm_ratio(self._s, _MOMC))
+
+    @property
+    def whole_log_offset(self) -> bool:
+        """True if the final estimate may be subtracted from every sample of the log (offline):
+        a magnet was declared, and the estimate collapses the field norm's spread over all of
+        it (`norm_ratio` below the bound), i.e. the same offset held from start to end."""
+        return self.detected and self.norm_ratio < self.params.norm_ratio
 
     @property
     def converged(self) -> bool:
@@ -278,6 +348,8 @@ class HardIronEstimator:
             h0 = np.zeros(3) if seed0 is None else np.asarray(seed0[0], dtype=np.float64)
             use = _X + 3 if vec[_NRESET] > 0 else _HREF
             vec = np.concatenate([vec, [_NEVER], h0, vec[use : use + 3]])
+        if vec.shape == (_NS_V2,):
+            vec = np.concatenate([vec, np.zeros(_NS - _NS_V2)])  # the norm test starts afresh
         if vec.shape != (_NS,):
             raise ValueError(f"hard_iron state['vector'] must have length {_NS}, got {vec.shape}")
         if not np.all(np.isfinite(vec)):
@@ -313,34 +385,6 @@ def _qmat(q0, q1, q2, q3, r):
 
 
 @kernel
-def _integrate(s, wx, wy, wz, dt):
-    """q ← q ⊗ Exp(ω dt), exact."""
-    ax = wx * dt
-    ay = wy * dt
-    az = wz * dt
-    ang = math.sqrt(ax * ax + ay * ay + az * az)
-    if ang < 1e-12:
-        c = 1.0
-        k = 0.5
-    else:
-        c = math.cos(0.5 * ang)
-        k = math.sin(0.5 * ang) / ang
-    dx = k * ax
-    dy = k * ay
-    dz = k * az
-    a0, a1, a2, a3 = s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3]
-    q0 = a0 * c - a1 * dx - a2 * dy - a3 * dz
-    q1 = a0 * dx + a1 * c + a2 * dz - a3 * dy
-    q2 = a0 * dy - a1 * dz + a2 * c + a3 * dx
-    q3 = a0 * dz + a1 * dy - a2 * dx + a3 * c
-    nn = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    s[_Q] = q0 * nn
-    s[_Q + 1] = q1 * nn
-    s[_Q + 2] = q2 * nn
-    s[_Q + 3] = q3 * nn
-
-
-@kernel
 def _open_block(s):
     s[_Q] = 1.0
     for k in range(1, 4):
@@ -353,27 +397,56 @@ def _open_block(s):
     s[_N] = 0.0
     s[_BT] = 0.0
     s[_CLOSED] = 0.0
+    s[_TL] = -1.0
 
 
 @kernel
-def _propagate(s, p, r):
-    """End of a block: f ← Rᵀ f with R (3, 3) the block's rotation, P ← F P Fᵀ + Q."""
+def _propagate(s, p, r, w):
+    """End of a block: f ← Rᵀ f with R (3, 3) the block's rotation, P ← F P Fᵀ + Q
+    (F = diag(Rᵀ, I); written out: the per-block algebra is most of the estimator's cost)."""
     T = s[_BT]
-    f = np.empty(3)
+    f0 = r[0, 0] * s[_X] + r[1, 0] * s[_X + 1] + r[2, 0] * s[_X + 2]
+    f1 = r[0, 1] * s[_X] + r[1, 1] * s[_X + 1] + r[2, 1] * s[_X + 2]
+    f2 = r[0, 2] * s[_X] + r[1, 2] * s[_X + 1] + r[2, 2] * s[_X + 2]
+    s[_X], s[_X + 1], s[_X + 2] = f0, f1, f2
+    P = w[5]
+    _load_p(s, P)
+    a = w[6, :3, :]  # Rᵀ P[:3, :] (w: scratch (_NW, 6, 6): views, no allocation or reshape)
     for i in range(3):
-        f[i] = r[0, i] * s[_X] + r[1, i] * s[_X + 1] + r[2, i] * s[_X + 2]
+        for j in range(6):
+            a[i, j] = r[0, i] * P[0, j] + r[1, i] * P[1, j] + r[2, i] * P[2, j]
     for i in range(3):
-        s[_X + i] = f[i]
-    F = np.eye(6)
-    F[:3, :3] = r.T
-    P = s[_P : _P + 36].reshape(6, 6)
-    Pn = F @ P @ F.T
+        for j in range(3):
+            P[i, j] = a[i, 0] * r[0, j] + a[i, 1] * r[1, j] + a[i, 2] * r[2, j]
+        for j in range(3, 6):
+            P[i, j] = a[i, j]
+            P[j, i] = a[i, j]
     sc2 = _field_scale(s) ** 2
+    qf = p[_P_FRW] ** 2 * sc2 * T
+    qh = p[_P_HRW] ** 2 * sc2 * T
     for i in range(3):
-        Pn[i, i] += p[_P_FRW] ** 2 * sc2 * T
-        Pn[3 + i, 3 + i] += p[_P_HRW] ** 2 * sc2 * T
-    Pn = 0.5 * (Pn + Pn.T)
-    s[_P : _P + 36] = Pn.ravel()
+        P[i, i] += qf
+        P[3 + i, 3 + i] += qh
+    for i in range(6):
+        for j in range(i + 1, 6):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
+    _store_p(s, P)
+
+
+@kernel
+def _load_p(s, P):
+    for i in range(6):
+        for j in range(6):
+            P[i, j] = s[_P + 6 * i + j]
+
+
+@kernel
+def _store_p(s, P):
+    for i in range(6):
+        for j in range(6):
+            s[_P + 6 * i + j] = P[i, j]
 
 
 @kernel
@@ -385,8 +458,8 @@ def _field_scale(s):
 
 
 @kernel
-def _inv3(a):
-    out = np.empty((3, 3))
+def _inv3(a, out):
+    """out (3, 3) ← a⁻¹."""
     out[0, 0] = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
     out[0, 1] = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
     out[0, 2] = a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]
@@ -396,8 +469,10 @@ def _inv3(a):
     out[2, 0] = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
     out[2, 1] = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
     out[2, 2] = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-    det = a[0, 0] * out[0, 0] + a[0, 1] * out[1, 0] + a[0, 2] * out[2, 0]
-    return out / det
+    inv_det = 1.0 / (a[0, 0] * out[0, 0] + a[0, 1] * out[1, 0] + a[0, 2] * out[2, 0])
+    for i in range(3):
+        for j in range(3):
+            out[i, j] *= inv_det
 
 
 @kernel
@@ -414,28 +489,95 @@ def _consider_h(K):
 
 
 @kernel
-def _close_block(s, p):
+def _one_minus_exp(x):
+    """1 − e^(−x) for x ≥ 0, by its series where x < 0.05 (x is a block over 20 s: 0.0025)."""
+    if x < 0.05:
+        return x * (1.0 - x * (0.5 - x * (1.0 / 6.0 - x / 24.0)))
+    return 1.0 - math.exp(-x)
+
+
+@kernel
+def _add_moments(s, base, decay, y):
+    """Fold the block mean y (3,) into the moments at s[base:] after weighting the old by decay."""
+    u = y[0] * y[0] + y[1] * y[1] + y[2] * y[2]
+    for k in range(_NMOM):
+        s[base + k] *= decay
+    s[base] += 1.0
+    s[base + 1] += u
+    s[base + 2] += u * u
+    for i in range(3):
+        s[base + 3 + i] += y[i]
+        s[base + 15 + i] += u * y[i]
+        for j in range(3):
+            s[base + 6 + 3 * i + j] += y[i] * y[j]
+
+
+@kernel
+def _norm_spread(s, base, h0, h1, h2):
+    """The variance of |y − h|² over the moments at s[base:] (h's constant |h|² drops out)."""
+    w = s[base]
+    if not w > 0.0:
+        return 0.0
+    eu = s[base + 1] / w
+    var = s[base + 2] / w - eu * eu
+    h = (h0, h1, h2)
+    for i in range(3):
+        ei = s[base + 3 + i] / w
+        var -= 4.0 * h[i] * (s[base + 15 + i] / w - eu * ei)
+        for j in range(3):
+            var += 4.0 * h[i] * h[j] * (s[base + 6 + 3 * i + j] / w - ei * s[base + 3 + j] / w)
+    return max(var, 0.0)
+
+
+@kernel(python=True)
+def _norm_ratio(s, base):
+    """Var|y − ĥ|² / Var|y − h₀|² over the moments at s[base:] (ĥ the estimate, h₀ the prior):
+    small when the estimate explains why the field's norm changed with orientation; 1 if
+    there is no spread to explain."""
+    v0 = _norm_spread(s, base, s[_H0], s[_H0 + 1], s[_H0 + 2])
+    if not v0 > 0.0:
+        return 1.0
+    return _norm_spread(s, base, s[_X + 3], s[_X + 4], s[_X + 5]) / v0
+
+
+@kernel
+def _close_block(s, p, w):
     """Kalman update with the block mean; returns 1 if the filter should retake its heading."""
     n = s[_N]
     s[_CLOSED] = 1.0
     if n < 1.0:
         return 0
     sc = _field_scale(s)
-    H = np.zeros((3, 6))
-    y = np.empty(3)
+    # views of the scratch w (`_NW`): no allocation per block
+    A = w[0, :3, :3]  # the mean rotation: ȳ = f + A h
+    y = w[0, 3, :3]
+    nu = w[0, 4, :3]
+    inv_n = 1.0 / n
     for i in range(3):
-        H[i, i] = 1.0
         for j in range(3):
-            H[i, 3 + j] = s[_A + 3 * i + j] / n
-        y[i] = s[_B + i] / n
-    x = s[_X : _X + 6].copy()
-    P = s[_P : _P + 36].reshape(6, 6).copy()
-    nu = y - H @ x
-    R = ((p[_P_NOISE] * sc) ** 2 / n + (p[_P_FLOOR] * sc) ** 2) * np.eye(3)
-    PHt = P @ H.T
-    S = H @ PHt + R
-    Si = _inv3(S)
-    d2 = nu @ (Si @ nu)
+            A[i, j] = s[_A + 3 * i + j] * inv_n
+        y[i] = s[_B + i] * inv_n
+    for i in range(3):
+        nu[i] = y[i] - s[_X + i] - (A[i, 0] * s[_X + 3] + A[i, 1] * s[_X + 4] + A[i, 2] * s[_X + 5])
+    x = s[_X : _X + 6]  # views: written in place
+    P = w[5]  # written back to s at the end
+    _load_p(s, P)
+    rr = (p[_P_NOISE] * sc) ** 2 / n + (p[_P_FLOOR] * sc) ** 2  # R = rr I
+    # P Hᵀ (6, 3) and S = H P Hᵀ + R with H = [I, A], written out
+    PHt = w[1, :, :3]
+    for i in range(6):
+        for j in range(3):
+            PHt[i, j] = P[i, j] + P[i, 3] * A[j, 0] + P[i, 4] * A[j, 1] + P[i, 5] * A[j, 2]
+    S = w[2, :3, :3]
+    for i in range(3):
+        for j in range(3):
+            S[i, j] = PHt[i, j] + A[i, 0] * PHt[3, j] + A[i, 1] * PHt[4, j] + A[i, 2] * PHt[5, j]
+        S[i, i] += rr
+    Si = w[2, 3:, :3]
+    _inv3(S, Si)
+    d2 = 0.0
+    for i in range(3):
+        d2 += nu[i] * (Si[i, 0] * nu[0] + Si[i, 1] * nu[1] + Si[i, 2] * nu[2])
     if d2 > p[_P_GATE]:
         s[_QUIET_T] = 0.0
         s[_NREJ] += 1.0
@@ -443,17 +585,23 @@ def _close_block(s, p):
         s[_LASTOK] = 0.0
         if s[_REJ_T] >= p[_P_REJ_T]:
             # the world field changed: re-take f from this block given h, keep h
-            Ah = H[:, 3:]
-            Phh = P[3:, 3:]
-            fnew = y - Ah @ x[3:]
-            cross = -Ah @ Phh
-            Pff = R + Ah @ Phh @ Ah.T
+            cross = w[4, :3, :3]  # −A P_hh, the new f's covariance with h
             for i in range(3):
-                s[_X + i] = fnew[i]
-            P[:3, :3] = Pff
-            P[:3, 3:] = cross
-            P[3:, :3] = cross.T
-            s[_P : _P + 36] = P.ravel()
+                x[i] = y[i] - (A[i, 0] * x[3] + A[i, 1] * x[4] + A[i, 2] * x[5])
+                for j in range(3):
+                    cross[i, j] = -(
+                        A[i, 0] * P[3, 3 + j] + A[i, 1] * P[4, 3 + j] + A[i, 2] * P[5, 3 + j]
+                    )
+            for i in range(3):
+                for j in range(3):
+                    # P_ff = R + A P_hh Aᵀ = R − cross Aᵀ
+                    P[i, j] = -(
+                        cross[i, 0] * A[j, 0] + cross[i, 1] * A[j, 1] + cross[i, 2] * A[j, 2]
+                    )
+                    P[i, 3 + j] = cross[i, j]
+                    P[3 + j, i] = cross[i, j]
+                P[i, i] += rr
+            _store_p(s, P)
             s[_REJ_T] = 0.0
             s[_RETAKE_T] = 0.0
         else:
@@ -461,46 +609,80 @@ def _close_block(s, p):
         return 0
     s[_REJ_T] = 0.0
     s[_LASTOK] = 1.0
+    _add_moments(s, _MOM, 1.0 - _one_minus_exp(s[_BT] / p[_P_REF_T]), y)
+    if s[_QUIET_T] >= p[_P_QUIET_T]:
+        # the whole log's test leaves out the blocks soon after a gated one: a world-fixed
+        # disturbance a second long is re-taken as the field and accepted from then on
+        _add_moments(s, _MOMC, 1.0, y)
     s[_QUIET_T] += s[_BT]
     s[_RETAKE_T] += s[_BT]
-    K = PHt @ Si
+    K = w[3, :, :3]
+    for i in range(6):
+        for j in range(3):
+            K[i, j] = PHt[i, 0] * Si[0, j] + PHt[i, 1] * Si[1, j] + PHt[i, 2] * Si[2, j]
     if s[_RETAKE_T] < p[_P_QUIET_T]:
         _consider_h(K)
-    x = x + K @ nu
-    IKH = np.eye(6) - K @ H
-    P = IKH @ P @ IKH.T + K @ R @ K.T
-    P = 0.5 * (P + P.T)
     for i in range(6):
-        s[_X + i] = x[i]
-    s[_P : _P + 36] = P.ravel()
+        x[i] += K[i, 0] * nu[0] + K[i, 1] * nu[1] + K[i, 2] * nu[2]
+    if s[_RETAKE_T] < p[_P_QUIET_T]:
+        # the Schmidt gain: P ← P − K Mᵀ − M Kᵀ + K S Kᵀ with M = P Hᵀ (the Joseph form
+        # (I − K H) P (I − K H)ᵀ + K R Kᵀ multiplied out, right for any gain)
+        KS = w[4, :, :3]
+        for i in range(6):
+            for j in range(3):
+                KS[i, j] = K[i, 0] * S[0, j] + K[i, 1] * S[1, j] + K[i, 2] * S[2, j]
+        for i in range(6):
+            for j in range(i, 6):
+                v = P[i, j]
+                for m in range(3):
+                    v += KS[i, m] * K[j, m] - K[i, m] * PHt[j, m] - PHt[i, m] * K[j, m]
+                P[i, j] = v
+                P[j, i] = v
+    else:
+        # the optimal gain K = M S⁻¹: the same reduces to P − K Mᵀ (upper triangle, mirrored)
+        for i in range(6):
+            for j in range(i, 6):
+                v = P[i, j] - (K[i, 0] * PHt[j, 0] + K[i, 1] * PHt[j, 1] + K[i, 2] * PHt[j, 2])
+                P[i, j] = v
+                P[j, i] = v
+    _store_p(s, P)
     # convergence, judged across the vertical (the part of h that moves heading)
-    g = s[_ACC : _ACC + 3].copy()
-    gn = math.sqrt(g @ g)
+    g0, g1, g2 = s[_ACC], s[_ACC + 1], s[_ACC + 2]
+    gn = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
     if not gn > 0.0:
         return 0
-    g = g / gn
-    proj = np.eye(3) - np.outer(g, g)
-    f = x[:3]
-    fh = proj @ f
-    fhn = math.sqrt(fh @ fh)
+    g0, g1, g2 = g0 / gn, g1 / gn, g2 / gn
+    # f across the vertical, and h's variance across it: tr(Π P_hh Π) = tr P_hh − gᵀ P_hh g
+    fg = x[0] * g0 + x[1] * g1 + x[2] * g2
+    fh0, fh1, fh2 = x[0] - fg * g0, x[1] - fg * g1, x[2] - fg * g2
+    fhn = math.sqrt(fh0 * fh0 + fh1 * fh1 + fh2 * fh2)
     if not fhn > 0.0:
         return 0
-    var_h = np.trace(proj @ P[3:, 3:] @ proj)
+    gg = (g0, g1, g2)
+    var_h = 0.0
+    for i in range(3):
+        var_h += P[3 + i, 3 + i]
+        for j in range(3):
+            var_h -= gg[i] * P[3 + i, 3 + j] * gg[j]
     if var_h < (p[_P_CONV] * fhn) ** 2:
         s[_CONV] = 1.0
     if var_h >= (p[_P_DETECT] * fhn) ** 2 and s[_NRESET] == 0.0:
         return 0  # too uncertain yet to tell a magnet from the prior
-    fn = math.sqrt(f @ f)
-    dip = math.asin(max(-1.0, min(1.0, -(f @ g) / fn)))
+    fn = math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2])
+    dip = math.asin(max(-1.0, min(1.0, -fg / fn)))
     if s[_REF_N] <= 0.0:
         s[_REF_N] = fn
         s[_REF_D] = dip
     agree = abs(fn - s[_REF_N]) < p[_P_REF_N] * s[_REF_N] and abs(dip - s[_REF_D]) < p[_P_REF_D]
-    k = 1.0 - math.exp(-s[_BT] / p[_P_REF_T])
+    k = _one_minus_exp(s[_BT] / p[_P_REF_T])
     s[_REF_N] += k * (fn - s[_REF_N])
     s[_REF_D] += k * (dip - s[_REF_D])
-    dh = proj @ (x[3:] - s[_HREF : _HREF + 3])
-    dhn = math.sqrt(dh @ dh)
+    u0 = x[3] - s[_HREF]
+    u1 = x[4] - s[_HREF + 1]
+    u2 = x[5] - s[_HREF + 2]
+    ug = u0 * g0 + u1 * g1 + u2 * g2
+    u0, u1, u2 = u0 - ug * g0, u1 - ug * g1, u2 - ug * g2
+    dhn = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
     # a reset on detection (early, rough) and once more when converged: between the two the
     # estimate moves enough for the filter to judge the corrected field disturbed
     fine = s[_CONV] > 0.0 and s[_NRESET] > 0.0 and s[_FINE] == 0.0
@@ -514,6 +696,13 @@ def _close_block(s, p):
         s[_REF_N] = fn
         s[_REF_D] = dip
         agree = True
+    if s[_NRESET] == 0.0 and moved:
+        # a magnet only where the offset is larger than a calibration residual and it is what
+        # makes the field's norm change with orientation (not a field that changes with place)
+        e0, e1, e2 = x[3] - s[_H0], x[4] - s[_H0 + 1], x[5] - s[_H0 + 2]
+        far = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2) >= p[_P_DET_NORM] * fn
+        if not far or _norm_ratio(s, _MOM) >= p[_P_NORM_RATIO]:
+            return 0
     if (moved or fine) and agree:
         if fine:
             s[_FINE] = 1.0
@@ -567,20 +756,47 @@ def _reported_std(p, s, out):
         out[k] = math.sqrt(max(s[_P + (3 + k) * 7], 0.0) + c2 + d * d)
 
 
+@kernel
+def _flush(s, q0, q1, q2, q3, a, b0, b1, b2, nm, c0, c1, c2, bt):
+    """The open block's running sums (held in `_run`'s locals) into s."""
+    s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3] = q0, q1, q2, q3
+    for k in range(9):
+        s[_A + k] = a[k]
+    s[_B], s[_B + 1], s[_B + 2] = b0, b1, b2
+    s[_N] = nm
+    s[_ACC], s[_ACC + 1], s[_ACC + 2] = c0, c1, c2
+    s[_BT] = bt
+
+
 @kernel(python=True)
 def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     n = t.shape[0]
     r = np.empty((3, 3))
+    std = s[_STD : _STD + 3]  # a view: the 1σ is state, so any chunking gives the same output
+    w = np.empty((_NW, 6, 6))
+    stale = std[0] == 0.0 and std[1] == 0.0 and std[2] == 0.0
+    # the open block's sums and the held rate live in locals here (s is written where a block
+    # closes and at the end): per sample this is most of the estimator's cost
+    q0, q1, q2, q3 = s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3]
+    a00, a01, a02 = s[_A], s[_A + 1], s[_A + 2]
+    a10, a11, a12 = s[_A + 3], s[_A + 4], s[_A + 5]
+    a20, a21, a22 = s[_A + 6], s[_A + 7], s[_A + 8]
+    b0, b1, b2 = s[_B], s[_B + 1], s[_B + 2]
+    nm = s[_N]
+    c0, c1, c2 = s[_ACC], s[_ACC + 1], s[_ACC + 2]
+    bt = s[_BT]
+    tl = s[_TL]
+    tp, w0, w1, w2 = s[_T], s[_G], s[_G + 1], s[_G + 2]  # last time and held rate
+    h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
+    av = np.empty(9)
     for i in range(n):
         ti = t[i]
         gx, gy, gz = gyr[i, 0], gyr[i, 1], gyr[i, 2]
-        if gx - gx == 0.0 and gy - gy == 0.0 and gz - gz == 0.0:
-            g_ok = True
-        else:
-            g_ok = False
+        g_ok = gx - gx == 0.0 and gy - gy == 0.0 and gz - gz == 0.0
         mx, my, mz = mag[i, 0], mag[i, 1], mag[i, 2]
         m_ok = mx - mx == 0.0 and my - my == 0.0 and mz - mz == 0.0
         m_ok = m_ok and (mx != 0.0 or my != 0.0 or mz != 0.0)
+        opened = False
         if s[_INIT] <= 0.0:
             if m_ok:
                 sc = math.sqrt(mx * mx + my * my + mz * mz)
@@ -604,10 +820,12 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                     s[_P + k * 7] += (p[_P_NOISE] * sc) ** 2
                 s[_INIT] = 1.0
                 s[_QUIET_T] = 0.0  # a disturbance may be on from the start
-                s[_T] = ti
+                tp = ti
                 if g_ok:
-                    s[_G], s[_G + 1], s[_G + 2] = gx, gy, gz
+                    w0, w1, w2 = gx, gy, gz
                 _open_block(s)
+                opened = True
+                h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
             else:
                 for k in range(3):
                     out_h[i, k] = np.nan
@@ -615,54 +833,123 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                 out_reset[i] = False
                 continue
         else:
-            dt = ti - s[_T]
-            s[_T] = ti
+            dt = ti - tp
+            tp = ti
             if not dt > 0.0:
                 dt = 0.0
             if dt > p[_P_GAP]:
                 # nothing is known of the rotation in a gap: forget f, keep h
                 if s[_CLOSED] == 0.0:
-                    _close_block(s, p)
-                P = s[_P : _P + 36].reshape(6, 6).copy()
+                    av[0], av[1], av[2] = a00, a01, a02
+                    av[3], av[4], av[5] = a10, a11, a12
+                    av[6], av[7], av[8] = a20, a21, a22
+                    _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
+                    _close_block(s, p, w)
                 big = (2.0 * s[_SCALE]) ** 2
                 for k in range(3):
                     for j in range(6):
-                        P[k, j] = 0.0
-                        P[j, k] = 0.0
-                    P[k, k] = big
-                s[_P : _P + 36] = P.ravel()
+                        s[_P + 6 * k + j] = 0.0
+                        s[_P + 6 * j + k] = 0.0
+                    s[_P + 7 * k] = big
                 _open_block(s)
+                opened = True
+                stale = True
             else:
-                # the rotation over dt with the held rate (that of the previous valid sample)
-                _integrate(s, s[_G], s[_G + 1], s[_G + 2], dt)
-                s[_BT] += dt
+                # the rotation over dt with the held rate (that of the previous valid sample):
+                # q ← q ⊗ Exp(ω dt), cos(θ/2) and sin(θ/2)/θ by their series below 0.1 rad
+                # (next terms < 1e-10; no renormalisation: q restarts at 1 every block)
+                ex = w0 * dt
+                ey = w1 * dt
+                ez = w2 * dt
+                e2 = ex * ex + ey * ey + ez * ez
+                if e2 < 0.01:
+                    cc = 1.0 - e2 * (0.125 - e2 / 384.0)
+                    kk = 0.5 - e2 * (1.0 / 48.0 - e2 / 3840.0)
+                else:
+                    ang = math.sqrt(e2)
+                    cc = math.cos(0.5 * ang)
+                    kk = math.sin(0.5 * ang) / ang
+                dx, dy, dz = kk * ex, kk * ey, kk * ez
+                q0, q1, q2, q3 = (
+                    q0 * cc - q1 * dx - q2 * dy - q3 * dz,
+                    q0 * dx + q1 * cc + q2 * dz - q3 * dy,
+                    q0 * dy - q1 * dz + q2 * cc + q3 * dx,
+                    q0 * dz + q1 * dy - q2 * dx + q3 * cc,
+                )
+                bt += dt
                 if s[_CLOSED] > 0.0:
-                    _qmat(s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3], r)
-                    _propagate(s, p, r)
+                    s[_BT] = bt
+                    _qmat(q0, q1, q2, q3, r)
+                    _propagate(s, p, r, w)
                     _open_block(s)
+                    opened = True
             if g_ok:
-                s[_G], s[_G + 1], s[_G + 2] = gx, gy, gz
-        if m_ok:
-            _qmat(s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3], r)
-            for k in range(3):
-                for j in range(3):
-                    s[_A + 3 * k + j] += r[k, j]
-                s[_B + k] += r[k, 0] * mx + r[k, 1] * my + r[k, 2] * mz
-            s[_N] += 1.0
+                w0, w1, w2 = gx, gy, gz
+        if opened:
+            q0, q1, q2, q3 = 1.0, 0.0, 0.0, 0.0
+            a00 = a01 = a02 = a10 = a11 = a12 = a20 = a21 = a22 = 0.0
+            b0 = b1 = b2 = 0.0
+            nm = 0.0
+            c0 = c1 = c2 = 0.0
+            bt = 0.0
+            tl = -1.0
         ax, ay, az = acc[i, 0], acc[i, 1], acc[i, 2]
-        if ax - ax == 0.0 and ay - ay == 0.0 and az - az == 0.0:
-            # the vertical in the block's first frame, for the convergence test
-            _qmat(s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3], r)
-            for k in range(3):
-                s[_ACC + k] += r[k, 0] * ax + r[k, 1] * ay + r[k, 2] * az
+        a_ok = ax - ax == 0.0 and ay - ay == 0.0 and az - az == 0.0
+        if (m_ok or a_ok) and bt - tl >= _SUM_DT:
+            # R(q), the rotation body-now -> the block's first body frame
+            tl = bt
+            r00 = 1 - 2 * (q2 * q2 + q3 * q3)
+            r01 = 2 * (q1 * q2 - q0 * q3)
+            r02 = 2 * (q1 * q3 + q0 * q2)
+            r10 = 2 * (q1 * q2 + q0 * q3)
+            r11 = 1 - 2 * (q1 * q1 + q3 * q3)
+            r12 = 2 * (q2 * q3 - q0 * q1)
+            r20 = 2 * (q1 * q3 - q0 * q2)
+            r21 = 2 * (q2 * q3 + q0 * q1)
+            r22 = 1 - 2 * (q1 * q1 + q2 * q2)
+            if m_ok:
+                a00 += r00
+                a01 += r01
+                a02 += r02
+                a10 += r10
+                a11 += r11
+                a12 += r12
+                a20 += r20
+                a21 += r21
+                a22 += r22
+                b0 += r00 * mx + r01 * my + r02 * mz
+                b1 += r10 * mx + r11 * my + r12 * mz
+                b2 += r20 * mx + r21 * my + r22 * mz
+                nm += 1.0
+            if a_ok:
+                # the vertical in the block's first frame, for the convergence test
+                c0 += r00 * ax + r01 * ay + r02 * az
+                c1 += r10 * ax + r11 * ay + r12 * az
+                c2 += r20 * ax + r21 * ay + r22 * az
         reset = False
-        if s[_BT] >= p[_P_PERIOD]:
-            reset = _close_block(s, p) == 1
+        if bt >= p[_P_PERIOD]:
+            av[0], av[1], av[2] = a00, a01, a02
+            av[3], av[4], av[5] = a10, a11, a12
+            av[6], av[7], av[8] = a20, a21, a22
+            _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
+            reset = _close_block(s, p, w) == 1
             _offset_in_use(s, p)
-        out_reset[i] = reset
+            h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
+            stale = True
+        if reset:  # the output starts all False
+            out_reset[i] = True
         # the offset in use: the prior until the estimate has converged away from it (a magnet
         # found), then the estimate. An estimate still learning would drag the heading around,
         # and one that stays near the prior is within the bias the model's errors give it
-        for k in range(3):
-            out_h[i, k] = s[_HOUT + k]
-        _reported_std(p, s, out_std[i])
+        if stale:
+            # the reported 1σ is updated where a block closes (and at the start and after gaps)
+            _reported_std(p, s, std)
+            stale = False
+        out_h[i, 0], out_h[i, 1], out_h[i, 2] = h0, h1, h2
+        out_std[i, 0], out_std[i, 1], out_std[i, 2] = std[0], std[1], std[2]
+    av[0], av[1], av[2] = a00, a01, a02
+    av[3], av[4], av[5] = a10, a11, a12
+    av[6], av[7], av[8] = a20, a21, a22
+    _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
+    s[_TL] = tl
+    s[_T], s[_G], s[_G + 1], s[_G + 2] = tp, w0, w1, w2

@@ -41,8 +41,9 @@ def smooth(
         mag: (N, 3) in any consistent unit, or None.
         calibration: as `OrientationFilter`'s.
         hard_iron: as `OrientationFilter`'s. Offline the hard iron is estimated over the whole
-            log first and its final value (a constant offset fixed to the
-            body) subtracted from every sample.
+            log first and its final value (a constant offset fixed to the body) subtracted from
+            every sample, if a magnet was declared and that offset explains the field's norm
+            over the whole log (`HardIronEstimator.whole_log_offset`); else nothing is.
         **params: `FilterParams` fields.
     """
     t, gyr, acc, mag = check_inputs(t, gyr, acc, mag)
@@ -59,8 +60,16 @@ def smooth(
         hi.update(t, gyr, mag, acc)
         h = np.broadcast_to(hi.h, (n, 3))
         std = np.broadcast_to(hi.std, (n, 3))
+        # the final estimate is subtracted from every sample only if the same offset held over
+        # the whole log (a magnet on for part of it would be subtracted where it was not);
+        # otherwise the prior is, and is reported, its 1σ carrying its distance from the estimate
         if np.all(np.isfinite(h[:1])):
-            mag = mag - h
+            if not hi.whole_log_offset:
+                h0 = hi.prior
+                std = np.broadcast_to(np.sqrt(hi.std**2 + (hi.h - h0) ** 2), (n, 3))
+                h = np.broadcast_to(h0, (n, 3))
+            if np.any(h[0]):
+                mag = mag - h
     est = _smooth(fwd, t, gyr, acc, mag)
     if hi is not None:
         est.mag_hard_iron, est.mag_hard_iron_std = (
