@@ -13,7 +13,7 @@ from ._kernel import run as _run
 from .hard_iron import HardIronEstimator
 from .params import FilterParams, make_params
 
-HARD_IRON_DEFAULT = False
+HARD_IRON_DEFAULT = True
 # off by default: with the norm test it declares no magnet on BROAD (the output is then the same
 # as without it), but it costs 9D throughput (1.42-1.48x VQF with it, 1.5x is the target: docs/
 # filter.md, "A magnet on the robot")

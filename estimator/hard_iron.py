@@ -65,24 +65,32 @@ _QUIET_T = 81  # s since the last gated block
 _RETAKE_T = 82  # s since f was last re-taken (large before the first)
 _H0 = 83  # 3: the prior h (the seed, or 0)
 _HOUT = 86  # 3: the offset in use (`_offset_in_use`)
-# moments of the accepted blocks' mean field y, for the norm test (`_norm_ratio`): [Σw, Σw|y|²,
-# Σw|y|⁴, Σw y (3), Σw y yᵀ (9), Σw |y|² y (3)]; over the last ref_time_s, and over the whole log
+# moments over the accepted blocks of u = mean |m_k|² and y = mean m_k (the block's raw samples),
+# for the norm test (`_norm_ratio`): [Σw, Σw u, Σw u², Σw y (3), Σw y yᵀ (9), Σw u y (3)]; over the
+# last ref_time_s, and over the whole log. mean |m_k − h|² = u − 2 hᵀy + |h|² is |f|² (+ noise) in
+# every block for the right h however much the block turned; the rotated block mean ȳ = f_0 + A h
+# is not (A = mean R_0k ≠ I: at 250 °/s its |ȳ − h| varied with orientation as much as a magnet
+# makes |m| vary, and hid the magnet with 0.2 s blocks)
 _MOM = 89  # 18: windowed (weights decay with ref_time_s)
 _MOMC = 107  # 18: cumulative
 _NMOM = 18
 _STD = 125  # 3: the reported 1σ as of the last block (`_reported_std`; 0: not yet computed)
 _TL = 128  # s: block time of the last sample taken into the sums (−1: none yet)
-_NS = 129
+_PEND = 129  # 3: rotation vector (rad) integrated since q was last brought up to date
+_MSUM = 132  # 4: Σ m_k (3) and Σ |m_k|² over the block's valid magnetometer samples (raw)
+_NS = 136
 _NS_V1 = 82  # a state saved before _RETAKE_T, _H0 and _HOUT: completed on load
 _NS_V2 = 89  # a state saved before the moments, _STD and _TL: they start empty on load
+_NS_V3 = 129  # a state saved before _PEND and _MSUM: nothing pending, the block's norm sums empty
 
 _NW = 7  # 6×6 scratch planes for the per-block algebra (`_close_block`, `_propagate`)
-# s: the sums take a sample at most this often (every sample up to 200 Hz; BROAD's 286 Hz and
-# 400 Hz every 2nd, 1 kHz every 5th): the block model R_0k (m_k − h) = f_0 holds for any subset,
-# the block's noise is mostly the floor (floor_rel, not averaged), and the sums are the per-sample
-# cost; the rotation is still integrated over every sample. Every 3rd at 400 Hz (7.5 ms) was
-# tried: fast rotation with 0.3x, causal heading 1.48° → 2.89°
-_SUM_DT = 0.0045  # 90% of 5 ms, so that 400 Hz with jitter takes every 2nd
+# s: the sums take a sample at most this often (~100 Hz: BROAD's 286 Hz every 3rd, 400 Hz every
+# 4th, 1 kHz every 10th): the block model R_0k (m_k − h) = f_0 holds for any subset, the block's
+# noise is mostly the floor (floor_rel, not averaged), and the sums are the per-sample cost; the
+# rotation is still integrated over every sample. On the hard-iron scenarios (8 seeds, 0.1 s
+# blocks) every sample up to 200 Hz, ~150 Hz and ~100 Hz gave the same heading (1.92°, 1.87°,
+# 1.87° mean of the rows)
+_SUM_DT = 0.009  # 90% of 10 ms, so that 200 Hz with jitter takes every 2nd
 _NEVER = 1e9  # s: the _RETAKE_T of a state that never re-took f
 
 # ---- parameter vector slots
@@ -155,7 +163,7 @@ class HardIronParams:
         takes as the field) must not become the filter's heading reference.
     """
 
-    period_s: float = 0.05
+    period_s: float = 0.1
     noise_rel: float = 0.01
     floor_rel: float = 0.01
     h_init_rel: float = 2.0
@@ -292,7 +300,8 @@ class HardIronEstimator:
 
     @property
     def norm_ratio(self) -> float:
-        """Var|y − h|² / Var|y − h₀|² over every accepted block so far (y a block's mean field,
+        """Var mean|m − h|² / Var mean|m − h₀|² over every accepted block so far (the mean over a
+        block's samples m,
         h the estimate, h₀ the prior): how much of the field norm's spread the estimate
         explains over the whole log (1 with no spread yet)."""
         return float(_norm_ratio(self._s, _MOMC))
@@ -349,7 +358,9 @@ class HardIronEstimator:
             use = _X + 3 if vec[_NRESET] > 0 else _HREF
             vec = np.concatenate([vec, [_NEVER], h0, vec[use : use + 3]])
         if vec.shape == (_NS_V2,):
-            vec = np.concatenate([vec, np.zeros(_NS - _NS_V2)])  # the norm test starts afresh
+            vec = np.concatenate([vec, np.zeros(_NS_V3 - _NS_V2)])  # the norm test starts afresh
+        if vec.shape == (_NS_V3,):
+            vec = np.concatenate([vec, np.zeros(_NS - _NS_V3)])
         if vec.shape != (_NS,):
             raise ValueError(f"hard_iron state['vector'] must have length {_NS}, got {vec.shape}")
         if not np.all(np.isfinite(vec)):
@@ -384,11 +395,36 @@ def _qmat(q0, q1, q2, q3, r):
     r[2, 2] = 1 - 2 * (q1 * q1 + q2 * q2)
 
 
+@kernel(inline="llvm")
+def _turn(q0, q1, q2, q3, ex, ey, ez):
+    """q ⊗ Exp(e) for a rotation vector e (rad); cos(θ/2) and sin(θ/2)/θ by their series below
+    0.1 rad (next terms < 1e-10; no renormalisation: q restarts at 1 every block)."""
+    e2 = ex * ex + ey * ey + ez * ez
+    if e2 < 0.01:
+        cc = 1.0 - e2 * (0.125 - e2 / 384.0)
+        kk = 0.5 - e2 * (1.0 / 48.0 - e2 / 3840.0)
+    else:
+        ang = math.sqrt(e2)
+        cc = math.cos(0.5 * ang)
+        kk = math.sin(0.5 * ang) / ang
+    dx, dy, dz = kk * ex, kk * ey, kk * ez
+    return (
+        q0 * cc - q1 * dx - q2 * dy - q3 * dz,
+        q0 * dx + q1 * cc + q2 * dz - q3 * dy,
+        q0 * dy - q1 * dz + q2 * cc + q3 * dx,
+        q0 * dz + q1 * dy - q2 * dx + q3 * cc,
+    )
+
+
 @kernel
 def _open_block(s):
     s[_Q] = 1.0
     for k in range(1, 4):
         s[_Q + k] = 0.0
+    for k in range(3):
+        s[_PEND + k] = 0.0
+    for k in range(4):
+        s[_MSUM + k] = 0.0
     for k in range(9):
         s[_A + k] = 0.0
     for k in range(3):
@@ -402,37 +438,31 @@ def _open_block(s):
 
 @kernel
 def _propagate(s, p, r, w):
-    """End of a block: f ← Rᵀ f with R (3, 3) the block's rotation, P ← F P Fᵀ + Q
-    (F = diag(Rᵀ, I); written out: the per-block algebra is most of the estimator's cost)."""
+    """End of a block: f ← Rᵀ f with R (3, 3) the block's rotation, P ← F P Fᵀ + Q with
+    F = diag(Rᵀ, I): P_ff ← Rᵀ P_ff R + Q_f, P_fh ← Rᵀ P_fh, P_hh ← P_hh + Q_h (in s, in place)."""
     T = s[_BT]
     f0 = r[0, 0] * s[_X] + r[1, 0] * s[_X + 1] + r[2, 0] * s[_X + 2]
     f1 = r[0, 1] * s[_X] + r[1, 1] * s[_X + 1] + r[2, 1] * s[_X + 2]
     f2 = r[0, 2] * s[_X] + r[1, 2] * s[_X + 1] + r[2, 2] * s[_X + 2]
     s[_X], s[_X + 1], s[_X + 2] = f0, f1, f2
-    P = w[5]
-    _load_p(s, P)
-    a = w[6, :3, :]  # Rᵀ P[:3, :] (w: scratch (_NW, 6, 6): views, no allocation or reshape)
+    a = w[6]  # a[i, j] = (Rᵀ P[:3, :])[i, j], j over all 6 columns
     for i in range(3):
+        r0, r1, r2 = r[0, i], r[1, i], r[2, i]
         for j in range(6):
-            a[i, j] = r[0, i] * P[0, j] + r[1, i] * P[1, j] + r[2, i] * P[2, j]
-    for i in range(3):
-        for j in range(3):
-            P[i, j] = a[i, 0] * r[0, j] + a[i, 1] * r[1, j] + a[i, 2] * r[2, j]
-        for j in range(3, 6):
-            P[i, j] = a[i, j]
-            P[j, i] = a[i, j]
+            a[i, j] = r0 * s[_P + j] + r1 * s[_P + 6 + j] + r2 * s[_P + 12 + j]
     sc2 = _field_scale(s) ** 2
     qf = p[_P_FRW] ** 2 * sc2 * T
     qh = p[_P_HRW] ** 2 * sc2 * T
     for i in range(3):
-        P[i, i] += qf
-        P[3 + i, 3 + i] += qh
-    for i in range(6):
-        for j in range(i + 1, 6):
-            v = 0.5 * (P[i, j] + P[j, i])
-            P[i, j] = v
-            P[j, i] = v
-    _store_p(s, P)
+        for j in range(i, 3):
+            v = a[i, 0] * r[0, j] + a[i, 1] * r[1, j] + a[i, 2] * r[2, j]
+            s[_P + 6 * i + j] = v
+            s[_P + 6 * j + i] = v
+        s[_P + 7 * i] += qf
+        for j in range(3, 6):
+            s[_P + 6 * i + j] = a[i, j]
+            s[_P + 6 * j + i] = a[i, j]
+        s[_P + 7 * (3 + i)] += qh
 
 
 @kernel
@@ -498,8 +528,14 @@ def _one_minus_exp(x):
 
 @kernel
 def _add_moments(s, base, decay, y):
-    """Fold the block mean y (3,) into the moments at s[base:] after weighting the old by decay."""
-    u = y[0] * y[0] + y[1] * y[1] + y[2] * y[2]
+    """Fold the block's u = mean |m_k|² and y = mean m_k (into y (3,), from s[_MSUM:]) into the
+    moments at s[base:] after weighting the old by decay."""
+    n = s[_N]
+    if not s[_MSUM + 3] > 0.0:
+        return  # a state restored from before _MSUM, mid-block
+    u = s[_MSUM + 3] / n
+    for i in range(3):
+        y[i] = s[_MSUM + i] / n
     for k in range(_NMOM):
         s[base + k] *= decay
     s[base] += 1.0
@@ -559,9 +595,8 @@ def _close_block(s, p, w):
         y[i] = s[_B + i] * inv_n
     for i in range(3):
         nu[i] = y[i] - s[_X + i] - (A[i, 0] * s[_X + 3] + A[i, 1] * s[_X + 4] + A[i, 2] * s[_X + 5])
-    x = s[_X : _X + 6]  # views: written in place
-    P = w[5]  # written back to s at the end
-    _load_p(s, P)
+    x = s[_X : _X + 6]  # views of s: written in place
+    P = s[_P : _P + 36].reshape(6, 6)
     rr = (p[_P_NOISE] * sc) ** 2 / n + (p[_P_FLOOR] * sc) ** 2  # R = rr I
     # P Hᵀ (6, 3) and S = H P Hᵀ + R with H = [I, A], written out
     PHt = w[1, :, :3]
@@ -601,7 +636,6 @@ def _close_block(s, p, w):
                     P[i, 3 + j] = cross[i, j]
                     P[3 + j, i] = cross[i, j]
                 P[i, i] += rr
-            _store_p(s, P)
             s[_REJ_T] = 0.0
             s[_RETAKE_T] = 0.0
         else:
@@ -645,7 +679,6 @@ def _close_block(s, p, w):
                 v = P[i, j] - (K[i, 0] * PHt[j, 0] + K[i, 1] * PHt[j, 1] + K[i, 2] * PHt[j, 2])
                 P[i, j] = v
                 P[j, i] = v
-    _store_p(s, P)
     # convergence, judged across the vertical (the part of h that moves heading)
     g0, g1, g2 = s[_ACC], s[_ACC + 1], s[_ACC + 2]
     gn = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
@@ -757,8 +790,9 @@ def _reported_std(p, s, out):
 
 
 @kernel
-def _flush(s, q0, q1, q2, q3, a, b0, b1, b2, nm, c0, c1, c2, bt):
+def _flush(s, q0, q1, q2, q3, a, b0, b1, b2, nm, c0, c1, c2, bt, l0, l1, l2, l3):
     """The open block's running sums (held in `_run`'s locals) into s."""
+    s[_MSUM], s[_MSUM + 1], s[_MSUM + 2], s[_MSUM + 3] = l0, l1, l2, l3
     s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3] = q0, q1, q2, q3
     for k in range(9):
         s[_A + k] = a[k]
@@ -778,6 +812,8 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     # the open block's sums and the held rate live in locals here (s is written where a block
     # closes and at the end): per sample this is most of the estimator's cost
     q0, q1, q2, q3 = s[_Q], s[_Q + 1], s[_Q + 2], s[_Q + 3]
+    e0, e1, e2 = s[_PEND], s[_PEND + 1], s[_PEND + 2]
+    l0, l1, l2, l3 = s[_MSUM], s[_MSUM + 1], s[_MSUM + 2], s[_MSUM + 3]
     a00, a01, a02 = s[_A], s[_A + 1], s[_A + 2]
     a10, a11, a12 = s[_A + 3], s[_A + 4], s[_A + 5]
     a20, a21, a22 = s[_A + 6], s[_A + 7], s[_A + 8]
@@ -840,10 +876,12 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
             if dt > p[_P_GAP]:
                 # nothing is known of the rotation in a gap: forget f, keep h
                 if s[_CLOSED] == 0.0:
+                    q0, q1, q2, q3 = _turn(q0, q1, q2, q3, e0, e1, e2)
+                    e0 = e1 = e2 = 0.0
                     av[0], av[1], av[2] = a00, a01, a02
                     av[3], av[4], av[5] = a10, a11, a12
                     av[6], av[7], av[8] = a20, a21, a22
-                    _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
+                    _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt, l0, l1, l2, l3)
                     _close_block(s, p, w)
                 big = (2.0 * s[_SCALE]) ** 2
                 for k in range(3):
@@ -855,30 +893,17 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                 opened = True
                 stale = True
             else:
-                # the rotation over dt with the held rate (that of the previous valid sample):
-                # q ← q ⊗ Exp(ω dt), cos(θ/2) and sin(θ/2)/θ by their series below 0.1 rad
-                # (next terms < 1e-10; no renormalisation: q restarts at 1 every block)
-                ex = w0 * dt
-                ey = w1 * dt
-                ez = w2 * dt
-                e2 = ex * ex + ey * ey + ez * ez
-                if e2 < 0.01:
-                    cc = 1.0 - e2 * (0.125 - e2 / 384.0)
-                    kk = 0.5 - e2 * (1.0 / 48.0 - e2 / 3840.0)
-                else:
-                    ang = math.sqrt(e2)
-                    cc = math.cos(0.5 * ang)
-                    kk = math.sin(0.5 * ang) / ang
-                dx, dy, dz = kk * ex, kk * ey, kk * ez
-                q0, q1, q2, q3 = (
-                    q0 * cc - q1 * dx - q2 * dy - q3 * dz,
-                    q0 * dx + q1 * cc + q2 * dz - q3 * dy,
-                    q0 * dy - q1 * dz + q2 * cc + q3 * dx,
-                    q0 * dz + q1 * dy - q2 * dx + q3 * cc,
-                )
+                # the rotation over dt with the held rate (that of the previous valid sample),
+                # summed as a rotation vector and turned into q only where q is read (a sample
+                # taken into the sums, a block's end): over those few ms the rate's change of
+                # axis is what the sum leaves out, ~θ²/2 ≈ 1e-4 rad at 1,000 °/s
+                e0 += w0 * dt
+                e1 += w1 * dt
+                e2 += w2 * dt
                 bt += dt
                 if s[_CLOSED] > 0.0:
                     s[_BT] = bt
+                    q0, q1, q2, q3 = _turn(q0, q1, q2, q3, e0, e1, e2)
                     _qmat(q0, q1, q2, q3, r)
                     _propagate(s, p, r, w)
                     _open_block(s)
@@ -887,6 +912,8 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                 w0, w1, w2 = gx, gy, gz
         if opened:
             q0, q1, q2, q3 = 1.0, 0.0, 0.0, 0.0
+            e0 = e1 = e2 = 0.0
+            l0 = l1 = l2 = l3 = 0.0
             a00 = a01 = a02 = a10 = a11 = a12 = a20 = a21 = a22 = 0.0
             b0 = b1 = b2 = 0.0
             nm = 0.0
@@ -898,6 +925,8 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
         if (m_ok or a_ok) and bt - tl >= _SUM_DT:
             # R(q), the rotation body-now -> the block's first body frame
             tl = bt
+            q0, q1, q2, q3 = _turn(q0, q1, q2, q3, e0, e1, e2)
+            e0 = e1 = e2 = 0.0
             r00 = 1 - 2 * (q2 * q2 + q3 * q3)
             r01 = 2 * (q1 * q2 - q0 * q3)
             r02 = 2 * (q1 * q3 + q0 * q2)
@@ -921,6 +950,10 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                 b1 += r10 * mx + r11 * my + r12 * mz
                 b2 += r20 * mx + r21 * my + r22 * mz
                 nm += 1.0
+                l0 += mx
+                l1 += my
+                l2 += mz
+                l3 += mx * mx + my * my + mz * mz
             if a_ok:
                 # the vertical in the block's first frame, for the convergence test
                 c0 += r00 * ax + r01 * ay + r02 * az
@@ -928,10 +961,12 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                 c2 += r20 * ax + r21 * ay + r22 * az
         reset = False
         if bt >= p[_P_PERIOD]:
+            q0, q1, q2, q3 = _turn(q0, q1, q2, q3, e0, e1, e2)
+            e0 = e1 = e2 = 0.0
             av[0], av[1], av[2] = a00, a01, a02
             av[3], av[4], av[5] = a10, a11, a12
             av[6], av[7], av[8] = a20, a21, a22
-            _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
+            _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt, l0, l1, l2, l3)
             reset = _close_block(s, p, w) == 1
             _offset_in_use(s, p)
             h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
@@ -950,6 +985,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
     av[0], av[1], av[2] = a00, a01, a02
     av[3], av[4], av[5] = a10, a11, a12
     av[6], av[7], av[8] = a20, a21, a22
-    _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt)
+    _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt, l0, l1, l2, l3)
     s[_TL] = tl
+    s[_PEND], s[_PEND + 1], s[_PEND + 2] = e0, e1, e2
     s[_T], s[_G], s[_G + 1], s[_G + 2] = tp, w0, w1, w2

@@ -11,6 +11,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from estimator import OrientationFilter, smooth
+from estimator.filter import HARD_IRON_DEFAULT
 from estimator.hard_iron import HardIronEstimator
 from replay import synthetic
 
@@ -154,7 +155,7 @@ def test_chunks_state_and_status(slow):
     st = f.hard_iron.status
     assert st["converged"] and st["heading_resets"] >= 1 and len(st["h"]) == 3
     assert f.state["hard_iron"] is not None
-    assert OrientationFilter().state["hard_iron"] is None  # off by default (docs/filter.md)
+    assert OrientationFilter().state["hard_iron"] is not None  # on by default (docs/filter.md)
     assert OrientationFilter(hard_iron=False).update(slow.t[:5], slow.gyr[:5], slow.acc[:5],
                                                      mag[:5]).mag_hard_iron is None  # fmt: skip
 
@@ -227,7 +228,10 @@ def test_a_heading_retake_holds(scenario, seed, ratio):
 
 def test_a_state_saved_before_the_retake_clock_loads(slow):
     # states saved before the estimator counted the time since its last re-take of f (82 numbers)
-    # load as "never re-took", and carry on as a fresh estimator would from that state
+    # load as "never re-took", and carry on as a fresh estimator would from that state. Cut from
+    # a state of today, the 82 numbers also lose the rotation integrated since the last sample
+    # taken into the sums (at most 9 ms of gyro; a state of that release had none pending):
+    # h agrees to 1e-4 of its size (8e-4 µT of 67 µT here)
     mag, _ = _with_iron(slow, 1.5, 1)
     hi = HardIronEstimator()
     hi.update(slow.t[:3000], slow.gyr[:3000], mag[:3000], slow.acc[:3000])
@@ -237,7 +241,41 @@ def test_a_state_saved_before_the_retake_clock_loads(slow):
     back.load_state(json.loads(json.dumps(old)))
     a = hi.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
     b = back.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
-    np.testing.assert_allclose(b.h, a.h, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.h, a.h, rtol=0, atol=1e-4 * np.abs(a.h).max())
+
+
+def test_a_state_saved_before_the_pending_rotation_loads(slow):
+    # 129 numbers (before the rotation vector pending between summed samples and the block's
+    # norm sums): nothing pending, the open block's norm sums empty (its block skipped by the
+    # norm test), the rest as saved
+    mag, _ = _with_iron(slow, 1.5, 1)
+    hi = HardIronEstimator()
+    hi.update(slow.t[:3000], slow.gyr[:3000], mag[:3000], slow.acc[:3000])
+    old = hi.state
+    old["vector"] = old["vector"][:129]
+    back = HardIronEstimator()
+    back.load_state(json.loads(json.dumps(old)))
+    np.testing.assert_array_equal(back.h, hi.h)
+    a = hi.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
+    b = back.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
+    assert back.detected == hi.detected
+    np.testing.assert_allclose(b.h, a.h, rtol=0, atol=1e-4 * np.abs(a.h).max())
+
+
+def test_the_norm_test_holds_in_fast_turns_with_long_blocks():
+    # the norm test compares |m − h| over blocks. Taken from the rotated block mean
+    # ȳ = f_0 + A h (A the block's mean rotation, far from I when it turns fast) it varied with
+    # orientation as much as a magnet makes |m| vary, and at 250 °/s with 0.2 s blocks no magnet
+    # was ever declared (heading 36-146° off on seeds 4, 5 and 7); from the samples' own norms
+    # it holds for any block length
+    for seed in (4, 5, 7):
+        rec = synthetic.generate("fast-rotation", seed=seed)
+        mag, h_true = _with_iron(rec, 1.5, seed)
+        f = OrientationFilter(hard_iron={"period_s": 0.2})
+        est = f.update(rec.t, rec.gyr, rec.acc, mag)
+        assert f.hard_iron.detected, seed
+        assert np.linalg.norm(est.mag_hard_iron[-1] - h_true) < 5.0, seed
+        assert _heading_rmse_deg(est.quat, rec.quat, _after_first_turn(rec)) < 3.0, seed
 
 
 def test_a_ground_robot_keeps_the_vertical_it_cannot_learn():
@@ -306,15 +344,16 @@ def test_the_norm_test_tells_a_magnet_from_a_field_that_changes_with_place(slow)
 
 
 def test_a_state_without_the_estimators_key_continues_at_the_default(slow):
-    # a filter state of the previous release has no "hard_iron" key when it ran without one:
-    # it loads with the default (off) and continues as the filter it came from; a state saved
-    # now says None when off, and carries the estimate when on
+    # a filter state of an earlier release has no "hard_iron" key when it ran without one: it
+    # loads with the default (on: a fresh estimate, which changes nothing until it declares a
+    # magnet) and continues as the filter it came from; a state saved now says None when off,
+    # and carries the estimate when on
     f = OrientationFilter(hard_iron=False)
     f.update(slow.t[:3000], slow.gyr[:3000], slow.acc[:3000], slow.mag[:3000])
     old = json.loads(json.dumps(f.state))
     assert old.pop("hard_iron") is None
     g = OrientationFilter.from_state(old)
-    assert g.hard_iron is None
+    assert HARD_IRON_DEFAULT and g.hard_iron is not None
     a = f.update(slow.t[3000:], slow.gyr[3000:], slow.acc[3000:], slow.mag[3000:])
     b = g.update(slow.t[3000:], slow.gyr[3000:], slow.acc[3000:], slow.mag[3000:])
     np.testing.assert_array_equal(b.quat, a.quat)
