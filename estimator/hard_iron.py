@@ -262,22 +262,14 @@ class HardIronEstimator:
         reset_fraction of the horizontal field: a magnet found), then the estimate along the
         directions the rotation made known and the prior along the others (NaN before the
         first magnetometer sample)."""
-        if self._s[_INIT] <= 0:
-            return np.full(3, np.nan)
-        return self._s[_HOUT : _HOUT + 3].copy()
+        return _offset_of(self._s)
 
     @property
     def std(self) -> np.ndarray:
         """(3,) the 1σ of `h`'s error as of the last block: the estimate's own (P), the soft
         iron's consider term (soft_rel × the field) and, while the prior is in use, its
         distance from the estimate."""
-        if self._s[_INIT] <= 0:
-            return np.full(3, np.nan)
-        if np.any(self._s[_STD : _STD + 3]):
-            return self._s[_STD : _STD + 3].copy()  # as in the last sample's output
-        out = np.empty(3)
-        _reported_std(self._p, self._s, out)
-        return out
+        return _std_of(self._p, self._s)
 
     @property
     def detected(self) -> bool:
@@ -319,14 +311,17 @@ class HardIronEstimator:
 
     @property
     def status(self) -> dict[str, Any]:
-        """h, its 1σ (lists, the magnetometer's unit), converged, gated blocks and heading resets."""
-        started = self._s[_INIT] > 0
+        """h, its 1σ (lists, the magnetometer's unit), converged, gated blocks and heading resets,
+        all from one copy of the state (the daemon reads this from another thread than the one
+        updating it: read field by field, h could be from before a block and the count after)."""
+        s = self._s.copy()
+        started = s[_INIT] > 0
         return {
-            "h": [float(v) for v in self.h] if started else None,
-            "std": [float(v) for v in self.std] if started else None,
-            "converged": self.converged,
-            "gated_blocks": int(self._s[_NREJ]),
-            "heading_resets": int(self._s[_NRESET]),
+            "h": [float(v) for v in _offset_of(s)] if started else None,
+            "std": [float(v) for v in _std_of(self._p, s)] if started else None,
+            "converged": bool(s[_CONV]),
+            "gated_blocks": int(s[_NREJ]),
+            "heading_resets": int(s[_NRESET]),
         }
 
     @property
@@ -377,6 +372,42 @@ class HardIronEstimator:
         self._seed = (
             None if seed is None else (np.asarray(seed[0], float), np.asarray(seed[1], float))
         )
+
+
+def _offset_of(s: np.ndarray) -> np.ndarray:
+    """`HardIronEstimator.h` of the state vector s."""
+    if s[_INIT] <= 0:
+        return np.full(3, np.nan)
+    return s[_HOUT : _HOUT + 3].copy()
+
+
+def _std_of(p: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """`HardIronEstimator.std` of the state vector s (parameters p)."""
+    if s[_INIT] <= 0:
+        return np.full(3, np.nan)
+    if np.any(s[_STD : _STD + 3]):
+        return s[_STD : _STD + 3].copy()  # as in the last sample's output
+    out = np.empty(3)
+    _reported_std(p, s, out)
+    return out
+
+
+def warm() -> None:
+    """Load (or compile) the estimator's kernel for the argument types the filter calls it with."""
+    t = np.array([0.0, 0.01])
+    HardIronEstimator().update(t, np.zeros((2, 3)), np.ones((2, 3)), np.ones((2, 3)))
+
+
+def kernel_is_cached() -> bool:
+    """Whether numba's cache holds the estimator's kernel (`warm` then loads it in ~1 s; else it
+    compiles it, ~17 CPU-s), without loading it."""
+    from numba import typeof
+
+    from .lanes import is_cached
+
+    v, m = np.zeros(1), np.zeros((1, 3))
+    args = (v, v, v, m, m, m, m, m, np.zeros(1, dtype=bool))
+    return is_cached(_run, tuple(typeof(a) for a in args))
 
 
 # ---- the compiled kernel
@@ -833,6 +864,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
         m_ok = mx - mx == 0.0 and my - my == 0.0 and mz - mz == 0.0
         m_ok = m_ok and (mx != 0.0 or my != 0.0 or mz != 0.0)
         opened = False
+        reset = False
         if s[_INIT] <= 0.0:
             if m_ok:
                 sc = math.sqrt(mx * mx + my * my + mz * mz)
@@ -882,7 +914,11 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                     av[3], av[4], av[5] = a10, a11, a12
                     av[6], av[7], av[8] = a20, a21, a22
                     _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt, l0, l1, l2, l3)
-                    _close_block(s, p, w)
+                    # its declaration counts as at any block's end (before, the offset in use
+                    # and the filter's retake waited for the next block, which never came)
+                    reset = _close_block(s, p, w) == 1
+                    _offset_in_use(s, p)
+                    h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
                 big = (2.0 * s[_SCALE]) ** 2
                 for k in range(3):
                     for j in range(6):
@@ -959,7 +995,6 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                 c0 += r00 * ax + r01 * ay + r02 * az
                 c1 += r10 * ax + r11 * ay + r12 * az
                 c2 += r20 * ax + r21 * ay + r22 * az
-        reset = False
         if bt >= p[_P_PERIOD]:
             q0, q1, q2, q3 = _turn(q0, q1, q2, q3, e0, e1, e2)
             e0 = e1 = e2 = 0.0

@@ -150,14 +150,19 @@ def run_args_types() -> tuple:
     return tuple(typeof(a) for a in (*args, np.zeros(3, np.int64), False))
 
 
-def run_is_cached() -> bool:
-    """Whether numba's cache holds `_kernel.run` (for `run_args_types`), without loading it.
+def is_cached(dispatcher, arg_types: tuple) -> bool:
+    """Whether numba's cache holds `dispatcher` compiled for `arg_types`, without loading it.
     False when it cannot tell."""
-    from ._kernel import run
-
     try:
-        cache = run._cache
-        key = cache._index_key(run_args_types(), run.targetctx.codegen())
+        cache = dispatcher._cache
+        key = cache._index_key(arg_types, dispatcher.targetctx.codegen())
         return cache._cache_file._load_index().get(key) is not None
     except Exception:  # numba's private cache API moved: compile in one lane, as before
         return False
+
+
+def run_is_cached() -> bool:
+    """Whether numba's cache holds `_kernel.run` (for `run_args_types`), without loading it."""
+    from ._kernel import run
+
+    return is_cached(run, run_args_types())

@@ -32,6 +32,12 @@ from service.config import DaemonConfig
 from service.logs import kv, setup_logging
 from service.message import ESTIMATE_DTYPE, Status
 from service.notify import Notifier
+
+# The daemon runs without the online hard-iron estimate (on by default in the library, replay and
+# the smoother): compiling its kernel is ~17 CPU-s, which a first start would add before its first
+# live line (or, compiled at the first batch, as a stall the chip's FIFO overflows in). Making it
+# join once compiled in another process is the way to turn it on here (docs/filter.md).
+DAEMON_HARD_IRON = False
 from service.publish import ControlServer, History, Publisher, json_default
 
 __all__ = ["Daemon", "open_sensor", "run"]
@@ -284,7 +290,7 @@ class Daemon:
                 print(f"orient daemon: [record] dir: {problem}", file=sys.stderr)
                 return 2
         log.info("starting", extra=kv(config=cfg.source))  # the config is good
-        self.filter = OrientationFilter(**cfg.filter)
+        self.filter = OrientationFilter(**cfg.filter, hard_iron=DAEMON_HARD_IRON)
         if not self._load_kernels():
             log.info("stopped before the sensor was opened")
             return 0
@@ -356,13 +362,15 @@ class Daemon:
         self.filter = None
         if ahead is not None:
             try:
-                self.filter = OrientationFilter(**kw, predict_ahead_s=ahead)
+                self.filter = OrientationFilter(
+                    **kw, predict_ahead_s=ahead, hard_iron=DAEMON_HARD_IRON
+                )
                 self.sensor_desc["predict_ahead_s"] = ahead
                 log.info("gyro delay compensated", extra=kv(predict_ahead_s=ahead))
             except ValueError as exc:  # e.g. a max_gap_s shorter than the delay
                 log.warning("gyro delay not compensated", extra=kv(error=str(exc)))
         if self.filter is None:
-            self.filter = OrientationFilter(**kw)
+            self.filter = OrientationFilter(**kw, hard_iron=DAEMON_HARD_IRON)
         self.sensor_desc["acc_bias_prior"] = prior.as_dict()
         log.info("accelerometer bias prior", extra=kv(**prior.as_dict()))
 
@@ -771,7 +779,7 @@ def predict_ahead_for(filter_params: dict, desc: dict) -> float | None:
 def _warm_up(params: dict, sensor=None) -> None:
     """Load the compiled kernels now, so the first real batch is not late: the filter's and, for
     a simulated sensor, the rotation kernels its scenario and the live line's error use."""
-    f = OrientationFilter(**params)
+    f = OrientationFilter(**params, hard_iron=DAEMON_HARD_IRON)
     t = np.array([0.0, 0.005])
     g = np.zeros((2, 3))
     a = np.tile([0.0, 0.0, 9.81], (2, 1))
