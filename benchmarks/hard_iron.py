@@ -8,7 +8,7 @@ soft-iron matrix (2% 1σ per element), m' = S m + h, so the exact hard iron is S
 offset) + h. Heading RMSE (BROAD's metric) is over the samples after the first full turn (the
 truth's accumulated rotation angle reaches 360°). Prints one row per scenario and ratio (mean over
 seeds), with ours/VQF ratios, and the hard-iron estimate's final error against its 1σ. Ours is
-run with `hard_iron=True` (off by default: docs/filter.md); "estimate off" is the default.
+run with `hard_iron=True` (the default: docs/filter.md); "estimate off" is `hard_iron=False`.
 """
 
 from __future__ import annotations

@@ -92,7 +92,7 @@ class Row:
     edit: Callable[[synthetic.Plan], synthetic.Plan] | None = None
     gaps: int = 0  # spans of 0.2-1 s cut out of the recording after sampling
     magnet_removed: bool = False  # the magnetometer corrected with the true magnet (a floor)
-    hard_iron: bool = HARD_IRON_DEFAULT  # ours with its online hard-iron estimate (default: off)
+    hard_iron: bool = HARD_IRON_DEFAULT  # ours with its online hard-iron estimate (the default: on)
 
 
 def _only(frame: str):
@@ -130,10 +130,10 @@ ROWS = (
     Row("hard + soft iron, ground", "magnet", "ground-hard-soft-iron"),
     Row("tumbling, true magnet removed", "magnet", "hard-soft-iron", magnet_removed=True),
     Row("ground, true magnet removed", "magnet", "ground-hard-soft-iron", magnet_removed=True),
-    Row("hard iron, tumbling, hard_iron=True", "magnet", "hard-iron", hard_iron=True),
-    Row("hard + soft iron, tumbling, hard_iron=True", "magnet", "hard-soft-iron", hard_iron=True),
-    Row("hard iron, ground, hard_iron=True", "magnet", "ground-hard-iron", hard_iron=True),
-    Row("hard + soft iron, ground, hard_iron=True", "magnet", "ground-hard-soft-iron", hard_iron=True),
+    Row("hard iron, tumbling, hard_iron=False", "magnet", "hard-iron", hard_iron=False),
+    Row("hard + soft iron, tumbling, hard_iron=False", "magnet", "hard-soft-iron", hard_iron=False),
+    Row("hard iron, ground, hard_iron=False", "magnet", "ground-hard-iron", hard_iron=False),
+    Row("hard + soft iron, ground, hard_iron=False", "magnet", "ground-hard-soft-iron", hard_iron=False),
 )  # fmt: skip
 
 
