@@ -32,15 +32,15 @@ from service.config import DaemonConfig
 from service.logs import kv, setup_logging
 from service.message import ESTIMATE_DTYPE, Status
 from service.notify import Notifier
+from service.publish import ControlServer, History, Publisher, json_default
+
+__all__ = ["Daemon", "open_sensor", "run"]
 
 # The daemon runs without the online hard-iron estimate (on by default in the library, replay and
 # the smoother): compiling its kernel is ~17 CPU-s, which a first start would add before its first
 # live line (or, compiled at the first batch, as a stall the chip's FIFO overflows in). Making it
 # join once compiled in another process is the way to turn it on here (docs/filter.md).
 DAEMON_HARD_IRON = False
-from service.publish import ControlServer, History, Publisher, json_default
-
-__all__ = ["Daemon", "open_sensor", "run"]
 
 log = logging.getLogger("orient.daemon")
 
