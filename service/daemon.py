@@ -36,12 +36,6 @@ from service.publish import ControlServer, History, Publisher, json_default
 
 __all__ = ["Daemon", "open_sensor", "run"]
 
-# The daemon runs without the online hard-iron estimate (on by default in the library, replay and
-# the smoother): compiling its kernel is ~17 CPU-s, which a first start would add before its first
-# live line (or, compiled at the first batch, as a stall the chip's FIFO overflows in). Making it
-# join once compiled in another process is the way to turn it on here (docs/filter.md).
-DAEMON_HARD_IRON = False
-
 log = logging.getLogger("orient.daemon")
 
 _U32 = {s: np.uint32(int(s)) for s in Status}
@@ -166,6 +160,7 @@ class Daemon:
         self.dropped_samples = 0
         self.sensor_gaps = 0
         self.out_of_order = 0
+        self.hard_iron_join: HardIronWhenReady | None = None  # set once the loop starts
         self.read_errors = 0
         self.saturated_samples = 0  # samples the driver flagged SATURATED (a rail reached)
         self._sat_unlogged = 0  # of those, not yet in a log warning
@@ -234,9 +229,7 @@ class Daemon:
             "euler_zyx_deg": est.get("euler_zyx_deg"),
             "gyro_bias_rad_s": est.get("gyro_bias"),
             "attitude_std_rad": est.get("attitude_std"),
-            "mag_hard_iron": None
-            if self.filter.hard_iron is None
-            else self.filter.hard_iron.status,
+            "mag_hard_iron": self._hard_iron_status(),
             "rest": est.get("rest"),
             "t_ns": est.get("t_ns"),
             "filter_counts": self.filter.counts,
@@ -290,7 +283,7 @@ class Daemon:
                 print(f"orient daemon: [record] dir: {problem}", file=sys.stderr)
                 return 2
         log.info("starting", extra=kv(config=cfg.source))  # the config is good
-        self.filter = OrientationFilter(**cfg.filter, hard_iron=DAEMON_HARD_IRON)
+        self.filter = OrientationFilter(**cfg.filter)
         if not self._load_kernels():
             log.info("stopped before the sensor was opened")
             return 0
@@ -342,6 +335,7 @@ class Daemon:
             self.notifier.ready(f"estimating from {self.sensor_desc['chip']}")
             try:
                 self.filter.seed_hard_iron(getattr(calibrate, "calibration", None))
+                self.hard_iron_join = HardIronWhenReady(self.filter)
                 code = self._loop(calibrate)
             except Exception as exc:
                 log.exception("estimation loop failed", extra=kv(error=str(exc)))
@@ -349,6 +343,13 @@ class Daemon:
         finally:
             self._shutdown()
         return code
+
+    def _hard_iron_status(self) -> dict | None:
+        """The estimate's status; {"loading": True} while it waits for its kernel; None if off."""
+        if self.filter is not None and self.filter.hard_iron is not None:
+            return self.filter.hard_iron.status
+        join = self.hard_iron_join
+        return {"loading": True} if join is not None and join.pending is not None else None
 
     def _filter_for_sensor(self, calibrate) -> None:
         """The filter for the opened sensor: the [filter] table with the sensor's
@@ -362,15 +363,13 @@ class Daemon:
         self.filter = None
         if ahead is not None:
             try:
-                self.filter = OrientationFilter(
-                    **kw, predict_ahead_s=ahead, hard_iron=DAEMON_HARD_IRON
-                )
+                self.filter = OrientationFilter(**kw, predict_ahead_s=ahead)
                 self.sensor_desc["predict_ahead_s"] = ahead
                 log.info("gyro delay compensated", extra=kv(predict_ahead_s=ahead))
             except ValueError as exc:  # e.g. a max_gap_s shorter than the delay
                 log.warning("gyro delay not compensated", extra=kv(error=str(exc)))
         if self.filter is None:
-            self.filter = OrientationFilter(**kw, hard_iron=DAEMON_HARD_IRON)
+            self.filter = OrientationFilter(**kw)
         self.sensor_desc["acc_bias_prior"] = prior.as_dict()
         log.info("accelerometer bias prior", extra=kv(**prior.as_dict()))
 
@@ -584,6 +583,9 @@ class Daemon:
             gyr, acc, mag = calibrate(gyr, acc, mag)
         n = t_ns.shape[0]
         rec = self.recorder
+        if self.hard_iron_join is not None and self.hard_iron_join.poll(self.filter):
+            if rec is not None and self._t0_ns is not None:
+                rec.rotate_due.set()  # a new segment from here: its sidecar holds the estimate
         if self._t0_ns is None:
             self._t0_ns = int(t_ns[0])
             if rec is not None:
@@ -776,10 +778,68 @@ def predict_ahead_for(filter_params: dict, desc: dict) -> float | None:
     return suggested_predict_ahead_s(delay, 1.0 / float(desc["odr_hz"]))
 
 
+class HardIronWhenReady:
+    """The online hard-iron estimate, in the filter from the first sample when its kernel is in
+    numba's cache (`_warm_up` loaded it), else once compiled.
+
+    Compiling it is ~17 CPU-s, which a first start (or the first after an update of its sources)
+    would add before its first live line, or, at the first batch, as a stall the chip's FIFO
+    overflows in. So then the filter starts without it (its output is the same until the estimate
+    declares a magnet: `estimator.hard_iron`), a second process compiles the kernel into the cache,
+    a thread here loads it (~0.5 s; the loop keeps running), and `poll`, called before each batch,
+    hands the estimator (seeded as the filter's was) to the filter: it starts from that batch."""
+
+    def __init__(self, filt: OrientationFilter) -> None:
+        import threading
+
+        from estimator import hard_iron
+
+        self.pending = None
+        self.ready = threading.Event()
+        if filt.hard_iron is None or hard_iron.kernel_is_cached():
+            return  # off, or loaded by `_warm_up`
+        self.pending, filt.hard_iron = filt.hard_iron, None
+        log.info("hard-iron estimate waits for its kernel (compiled in another process)")
+        threading.Thread(target=self._load, name="orient-hard-iron", daemon=True).start()
+
+    def _load(self) -> None:
+        import subprocess
+
+        from estimator import hard_iron
+
+        try:
+            # a compile in this process would hold the GIL for seconds
+            subprocess.run(
+                [sys.executable, "-c", "from estimator.hard_iron import warm; warm()"],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL, check=False,
+            )  # fmt: skip
+            if not hard_iron.kernel_is_cached():
+                raise RuntimeError("the compiling process left no kernel in numba's cache")
+            hard_iron.warm()
+        except Exception as exc:  # the filter goes on without the estimate
+            log.warning("hard-iron estimate unavailable", extra=kv(error=str(exc)))
+            return
+        self.ready.set()
+
+    def poll(self, filt: OrientationFilter) -> bool:
+        """Hand the estimator to the filter if its kernel is loaded; True when it joins now."""
+        if self.pending is None or not self.ready.is_set():
+            return False
+        filt.hard_iron, self.pending = self.pending, None
+        log.info("hard-iron estimate joined")
+        return True
+
+
 def _warm_up(params: dict, sensor=None) -> None:
-    """Load the compiled kernels now, so the first real batch is not late: the filter's and, for
-    a simulated sensor, the rotation kernels its scenario and the live line's error use."""
-    f = OrientationFilter(**params, hard_iron=DAEMON_HARD_IRON)
+    """Load the compiled kernels now, so the first real batch is not late: the filter's, the
+    hard-iron estimate's if cached (else `HardIronWhenReady`), and, for a simulated sensor, the
+    rotation kernels its scenario and the live line's error use."""
+    from estimator import hard_iron
+
+    if hard_iron.kernel_is_cached():
+        hard_iron.warm()
+    f = OrientationFilter(**params, hard_iron=False)
     t = np.array([0.0, 0.005])
     g = np.zeros((2, 3))
     a = np.tile([0.0, 0.0, 9.81], (2, 1))

@@ -19,6 +19,8 @@ def _hard_iron(hi) -> str:
     """The learned magnetometer offset with its 1σ (the magnetometer's unit), or why not."""
     if not hi:
         return "off"
+    if hi.get("loading"):
+        return "waiting for its kernel (a first start compiles it in another process)"
     if hi["h"] is None:
         return "no magnetometer sample yet"
     h = ", ".join(f"{v:+.2f}±{s:.2f}" for v, s in zip(hi["h"], hi["std"], strict=True))

@@ -344,3 +344,55 @@ def test_bmi088_accelerometer_at_the_configured_address_is_read(monkeypatch):
     # Without the key the driver looks at 0x18, where nothing answers, and says which device.
     with pytest.raises(ChipNotFound, match=r"0x18.*accelerometer"):
         open_sensor(parse_config({"sensor": table}))
+
+
+def test_the_hard_iron_estimate_learns_a_magnet_on_the_robot(tmp_path):
+    # on by default in the daemon too (loaded with the other kernels when cached, as here): on
+    # the `hard-iron` scenario (a magnet on the robot, turned about every axis) it declares the
+    # magnet, converges to the generator's exact offset, and the status says so
+    from replay import synthetic
+
+    sensor = 'rate_hz = 200.0\nchip = "mpu9250"\nscenario = "hard-iron"'
+    truth = synthetic.generate("hard-iron", seed=0).meta["truth"]["mag_offset_ut"][-1]
+
+    def learned(st):
+        hi = st["mag_hard_iron"]
+        return bool(hi) and hi.get("h") is not None and np.linalg.norm(hi["h"] - truth) < 3.0
+
+    with DaemonProcess(tmp_path, sensor=sensor) as d:
+        st = d.wait_ready()
+        assert st["mag_hard_iron"] is not None and not st["mag_hard_iron"].get("loading")
+        st = d.wait_status(learned, timeout=120)
+        hi = st["mag_hard_iron"]
+        assert hi["converged"] and hi["heading_resets"] >= 1
+        assert np.all(np.abs(np.array(hi["h"]) - truth) < 3 * np.array(hi["std"]) + 0.5)
+        out = subprocess.run(
+            [sys.executable, "-m", "service.cli", "status", "--control", d.ctl],
+            capture_output=True, text=True, timeout=120, cwd=REPO,
+        )  # fmt: skip
+        assert out.returncode == 0 and "converged" in out.stdout, out.stdout
+        assert d.stop()[0] == 0, d.log()
+
+
+def test_the_hard_iron_estimate_joins_once_its_kernel_is_compiled(monkeypatch):
+    # a first start: the kernel is not in numba's cache, so the filter starts without the
+    # estimate, another process compiles it, and the estimator (seeded as the filter's was)
+    # joins at a later batch, once
+    from estimator import hard_iron
+    from estimator.calibration.models import Calibration
+    from service.daemon import HardIronWhenReady
+
+    cal = Calibration(mag_hard_iron_ut=np.array([1.0, 2.0, 3.0]), mag_soft_iron=np.eye(3))
+    f = OrientationFilter(calibration=cal)
+    est = f.hard_iron
+    assert est is not None and np.allclose(est.prior, 0.0)  # calibrated: a residual of 0
+    monkeypatch.setattr(hard_iron, "kernel_is_cached", lambda: False)
+    join = HardIronWhenReady(f)
+    monkeypatch.undo()  # the loading thread asks the real cache once the process is done
+    assert f.hard_iron is None and join.pending is est
+    assert join.ready.wait(120), "the kernel never became ready"
+    assert join.poll(f) and f.hard_iron is est
+    assert not join.poll(f) and f.hard_iron is est
+    # cached: nothing to wait for, the filter keeps its estimator
+    g = OrientationFilter()
+    assert HardIronWhenReady(g).pending is None and g.hard_iron is not None
