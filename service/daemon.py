@@ -335,7 +335,7 @@ class Daemon:
             self.notifier.ready(f"estimating from {self.sensor_desc['chip']}")
             try:
                 self.filter.seed_hard_iron(getattr(calibrate, "calibration", None))
-                self.hard_iron_join = HardIronWhenReady(self.filter)
+                self.hard_iron_join = HardIronWhenReady(self.filter, self.sensor_desc["has_mag"])
                 code = self._loop(calibrate)
             except Exception as exc:
                 log.exception("estimation loop failed", extra=kv(error=str(exc)))
@@ -789,15 +789,15 @@ class HardIronWhenReady:
     a thread here loads it (~0.5 s; the loop keeps running), and `poll`, called before each batch,
     hands the estimator (seeded as the filter's was) to the filter: it starts from that batch."""
 
-    def __init__(self, filt: OrientationFilter) -> None:
+    def __init__(self, filt: OrientationFilter, has_mag: bool = True) -> None:
         import threading
 
         from estimator import hard_iron
 
         self.pending = None
         self.ready = threading.Event()
-        if filt.hard_iron is None or hard_iron.kernel_is_cached():
-            return  # off, or loaded by `_warm_up`
+        if filt.hard_iron is None or not has_mag or hard_iron.kernel_is_cached():
+            return  # off, never called (no magnetometer), or loaded by `_warm_up`
         self.pending, filt.hard_iron = filt.hard_iron, None
         log.info("hard-iron estimate waits for its kernel (compiled in another process)")
         threading.Thread(target=self._load, name="orient-hard-iron", daemon=True).start()
@@ -837,7 +837,7 @@ def _warm_up(params: dict, sensor=None) -> None:
     rotation kernels its scenario and the live line's error use."""
     from estimator import hard_iron
 
-    if hard_iron.kernel_is_cached():
+    if hard_iron.kernel_is_cached():  # ~0.5 s (which chips have a magnetometer shows on opening)
         hard_iron.warm()
     f = OrientationFilter(**params, hard_iron=False)
     t = np.array([0.0, 0.005])

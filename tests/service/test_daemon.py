@@ -387,6 +387,8 @@ def test_the_hard_iron_estimate_joins_once_its_kernel_is_compiled(monkeypatch):
     est = f.hard_iron
     assert est is not None and np.allclose(est.prior, 0.0)  # calibrated: a residual of 0
     monkeypatch.setattr(hard_iron, "kernel_is_cached", lambda: False)
+    six = OrientationFilter()  # a chip without a magnetometer: nothing to compile, nothing joins
+    assert HardIronWhenReady(six, has_mag=False).pending is None and six.hard_iron is not None
     join = HardIronWhenReady(f)
     monkeypatch.undo()  # the loading thread asks the real cache once the process is done
     assert f.hard_iron is None and join.pending is est
