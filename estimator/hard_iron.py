@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from ._jit_cache import kernel
+from ._scalar import qmul, qrotmat
 
 # ---- state vector slots
 _INIT = 0  # 1 once the first magnetometer sample set the scale
@@ -293,9 +294,8 @@ class HardIronEstimator:
     @property
     def norm_ratio(self) -> float:
         """Var mean|m − h|² / Var mean|m − h₀|² over every accepted block so far (the mean over a
-        block's samples m,
-        h the estimate, h₀ the prior): how much of the field norm's spread the estimate
-        explains over the whole log (1 with no spread yet)."""
+        block's samples m, h the estimate, h₀ the prior): how much of the field norm's spread the
+        estimate explains over the whole log (1 with no spread yet)."""
         return float(_norm_ratio(self._s, _MOMC))
 
     @property
@@ -415,21 +415,18 @@ def kernel_is_cached() -> bool:
 
 @kernel
 def _qmat(q0, q1, q2, q3, r):
-    r[0, 0] = 1 - 2 * (q2 * q2 + q3 * q3)
-    r[0, 1] = 2 * (q1 * q2 - q0 * q3)
-    r[0, 2] = 2 * (q1 * q3 + q0 * q2)
-    r[1, 0] = 2 * (q1 * q2 + q0 * q3)
-    r[1, 1] = 1 - 2 * (q1 * q1 + q3 * q3)
-    r[1, 2] = 2 * (q2 * q3 - q0 * q1)
-    r[2, 0] = 2 * (q1 * q3 - q0 * q2)
-    r[2, 1] = 2 * (q2 * q3 + q0 * q1)
-    r[2, 2] = 1 - 2 * (q1 * q1 + q2 * q2)
+    """r (3, 3) ← R(q)."""
+    r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2] = qrotmat(
+        q0, q1, q2, q3
+    )
 
 
 @kernel(inline="llvm")
 def _turn(q0, q1, q2, q3, ex, ey, ez):
     """q ⊗ Exp(e) for a rotation vector e (rad); cos(θ/2) and sin(θ/2)/θ by their series below
-    0.1 rad (next terms < 1e-10; no renormalisation: q restarts at 1 every block)."""
+    0.1 rad, to θ⁴ (next terms < 1e-10; no renormalisation: q restarts at 1 every block).
+    Not `_scalar.qexp`: its longer series and the angle it also returns cost ~3 ns a sample on
+    BROAD here, 5 % of the estimator, for digits a 0.1 s block does not use."""
     e2 = ex * ex + ey * ey + ez * ez
     if e2 < 0.01:
         cc = 1.0 - e2 * (0.125 - e2 / 384.0)
@@ -438,13 +435,7 @@ def _turn(q0, q1, q2, q3, ex, ey, ez):
         ang = math.sqrt(e2)
         cc = math.cos(0.5 * ang)
         kk = math.sin(0.5 * ang) / ang
-    dx, dy, dz = kk * ex, kk * ey, kk * ez
-    return (
-        q0 * cc - q1 * dx - q2 * dy - q3 * dz,
-        q0 * dx + q1 * cc + q2 * dz - q3 * dy,
-        q0 * dy - q1 * dz + q2 * cc + q3 * dx,
-        q0 * dz + q1 * dy - q2 * dx + q3 * cc,
-    )
+    return qmul(q0, q1, q2, q3, cc, kk * ex, kk * ey, kk * ez)
 
 
 @kernel
@@ -497,20 +488,6 @@ def _propagate(s, p, r, w):
 
 
 @kernel
-def _load_p(s, P):
-    for i in range(6):
-        for j in range(6):
-            P[i, j] = s[_P + 6 * i + j]
-
-
-@kernel
-def _store_p(s, P):
-    for i in range(6):
-        for j in range(6):
-            s[_P + 6 * i + j] = P[i, j]
-
-
-@kernel
 def _field_scale(s):
     """The world field's norm as now estimated (|f|), within [0.1, 1] × the first sample's norm:
     the scale of the noise, the soft-iron floor and the random walks."""
@@ -558,15 +535,14 @@ def _one_minus_exp(x):
 
 
 @kernel
-def _add_moments(s, base, decay, y):
-    """Fold the block's u = mean |m_k|² and y = mean m_k (into y (3,), from s[_MSUM:]) into the
-    moments at s[base:] after weighting the old by decay."""
+def _add_moments(s, base, decay):
+    """Fold the block's u = mean |m_k|² and y = mean m_k (from s[_MSUM:]) into the moments at
+    s[base:] after weighting the old by decay."""
     n = s[_N]
     if not s[_MSUM + 3] > 0.0:
         return  # a state restored from before _MSUM, mid-block
     u = s[_MSUM + 3] / n
-    for i in range(3):
-        y[i] = s[_MSUM + i] / n
+    y = (s[_MSUM] / n, s[_MSUM + 1] / n, s[_MSUM + 2] / n)
     for k in range(_NMOM):
         s[base + k] *= decay
     s[base] += 1.0
@@ -581,7 +557,8 @@ def _add_moments(s, base, decay, y):
 
 @kernel
 def _norm_spread(s, base, h0, h1, h2):
-    """The variance of |y − h|² over the moments at s[base:] (h's constant |h|² drops out)."""
+    """The variance over blocks of u − 2 hᵀy (a block's mean |m_k − h|² less the constant |h|²)
+    from the moments at s[base:]."""
     w = s[base]
     if not w > 0.0:
         return 0.0
@@ -598,7 +575,8 @@ def _norm_spread(s, base, h0, h1, h2):
 
 @kernel(python=True)
 def _norm_ratio(s, base):
-    """Var|y − ĥ|² / Var|y − h₀|² over the moments at s[base:] (ĥ the estimate, h₀ the prior):
+    """Var mean|m − ĥ|² / Var mean|m − h₀|² over the blocks of the moments at s[base:] (ĥ the
+    estimate, h₀ the prior):
     small when the estimate explains why the field's norm changed with orientation; 1 if
     there is no spread to explain."""
     v0 = _norm_spread(s, base, s[_H0], s[_H0 + 1], s[_H0 + 2])
@@ -674,11 +652,11 @@ def _close_block(s, p, w):
         return 0
     s[_REJ_T] = 0.0
     s[_LASTOK] = 1.0
-    _add_moments(s, _MOM, 1.0 - _one_minus_exp(s[_BT] / p[_P_REF_T]), y)
+    _add_moments(s, _MOM, 1.0 - _one_minus_exp(s[_BT] / p[_P_REF_T]))
     if s[_QUIET_T] >= p[_P_QUIET_T]:
         # the whole log's test leaves out the blocks soon after a gated one: a world-fixed
         # disturbance a second long is re-taken as the field and accepted from then on
-        _add_moments(s, _MOMC, 1.0, y)
+        _add_moments(s, _MOMC, 1.0)
     s[_QUIET_T] += s[_BT]
     s[_RETAKE_T] += s[_BT]
     K = w[3, :, :3]
@@ -820,6 +798,15 @@ def _reported_std(p, s, out):
         out[k] = math.sqrt(max(s[_P + (3 + k) * 7], 0.0) + c2 + d * d)
 
 
+@kernel(inline="always")  # a call of its own costs ~4 ns a sample on BROAD (its array arguments)
+def _block_end(s, p, w):
+    """A block's end: its Kalman update, then the offset in use (`_offset_in_use`), which follows
+    every update; 1 if the filter should take its heading afresh."""
+    reset = _close_block(s, p, w)
+    _offset_in_use(s, p)
+    return reset
+
+
 @kernel
 def _flush(s, q0, q1, q2, q3, a, b0, b1, b2, nm, c0, c1, c2, bt, l0, l1, l2, l3):
     """The open block's running sums (held in `_run`'s locals) into s."""
@@ -916,8 +903,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
                     _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt, l0, l1, l2, l3)
                     # its declaration counts as at any block's end (before, the offset in use
                     # and the filter's retake waited for the next block, which never came)
-                    reset = _close_block(s, p, w) == 1
-                    _offset_in_use(s, p)
+                    reset = _block_end(s, p, w) == 1
                     h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
                 big = (2.0 * s[_SCALE]) ** 2
                 for k in range(3):
@@ -963,15 +949,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
             tl = bt
             q0, q1, q2, q3 = _turn(q0, q1, q2, q3, e0, e1, e2)
             e0 = e1 = e2 = 0.0
-            r00 = 1 - 2 * (q2 * q2 + q3 * q3)
-            r01 = 2 * (q1 * q2 - q0 * q3)
-            r02 = 2 * (q1 * q3 + q0 * q2)
-            r10 = 2 * (q1 * q2 + q0 * q3)
-            r11 = 1 - 2 * (q1 * q1 + q3 * q3)
-            r12 = 2 * (q2 * q3 - q0 * q1)
-            r20 = 2 * (q1 * q3 - q0 * q2)
-            r21 = 2 * (q2 * q3 + q0 * q1)
-            r22 = 1 - 2 * (q1 * q1 + q2 * q2)
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = qrotmat(q0, q1, q2, q3)
             if m_ok:
                 a00 += r00
                 a01 += r01
@@ -1002,8 +980,7 @@ def _run(p, s, t, gyr, mag, acc, out_h, out_std, out_reset):
             av[3], av[4], av[5] = a10, a11, a12
             av[6], av[7], av[8] = a20, a21, a22
             _flush(s, q0, q1, q2, q3, av, b0, b1, b2, nm, c0, c1, c2, bt, l0, l1, l2, l3)
-            reset = _close_block(s, p, w) == 1
-            _offset_in_use(s, p)
+            reset = _block_end(s, p, w) == 1
             h0, h1, h2 = s[_HOUT], s[_HOUT + 1], s[_HOUT + 2]
             stale = True
         if reset:  # the output starts all False

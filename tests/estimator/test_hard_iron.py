@@ -28,6 +28,19 @@ def _with_iron(rec, ratio, seed, soft=0.01):
     return rec.mag @ s.T + h, s @ rec.meta["truth"]["mag_bias_ut"][-1] + h
 
 
+def _restored_from_the_first(slow, numbers):
+    """(estimator, one restored from its state cut to the first `numbers` numbers as an older
+    release saved it, mag): both after the first 3000 samples of `slow` with a 1.5x magnet."""
+    mag, _ = _with_iron(slow, 1.5, 1)
+    hi = HardIronEstimator()
+    hi.update(slow.t[:3000], slow.gyr[:3000], mag[:3000], slow.acc[:3000])
+    old = hi.state
+    old["vector"] = old["vector"][:numbers]
+    back = HardIronEstimator()
+    back.load_state(json.loads(json.dumps(old)))
+    return hi, back, mag
+
+
 def _after_first_turn(rec):
     w = rec.meta["truth"]["angular_velocity_rad_s"]
     dt = np.diff(rec.t, prepend=rec.t[0])
@@ -232,13 +245,7 @@ def test_a_state_saved_before_the_retake_clock_loads(slow):
     # a state of today, the 82 numbers also lose the rotation integrated since the last sample
     # taken into the sums (at most 9 ms of gyro; a state of that release had none pending):
     # h agrees to 1e-4 of its size (8e-4 µT of 67 µT here)
-    mag, _ = _with_iron(slow, 1.5, 1)
-    hi = HardIronEstimator()
-    hi.update(slow.t[:3000], slow.gyr[:3000], mag[:3000], slow.acc[:3000])
-    old = hi.state
-    old["vector"] = old["vector"][:82]
-    back = HardIronEstimator()
-    back.load_state(json.loads(json.dumps(old)))
+    hi, back, mag = _restored_from_the_first(slow, 82)
     a = hi.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
     b = back.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
     np.testing.assert_allclose(b.h, a.h, rtol=0, atol=1e-4 * np.abs(a.h).max())
@@ -248,13 +255,7 @@ def test_a_state_saved_before_the_pending_rotation_loads(slow):
     # 129 numbers (before the rotation vector pending between summed samples and the block's
     # norm sums): nothing pending, the open block's norm sums empty (its block skipped by the
     # norm test), the rest as saved
-    mag, _ = _with_iron(slow, 1.5, 1)
-    hi = HardIronEstimator()
-    hi.update(slow.t[:3000], slow.gyr[:3000], mag[:3000], slow.acc[:3000])
-    old = hi.state
-    old["vector"] = old["vector"][:129]
-    back = HardIronEstimator()
-    back.load_state(json.loads(json.dumps(old)))
+    hi, back, mag = _restored_from_the_first(slow, 129)
     np.testing.assert_array_equal(back.h, hi.h)
     a = hi.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
     b = back.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
@@ -365,13 +366,7 @@ def test_a_state_without_the_estimators_key_continues_at_the_default(slow):
 
 def test_a_state_saved_before_the_norm_test_loads(slow):
     # 89 numbers (before the norm test's moments): the moments start empty, the rest as saved
-    mag, _ = _with_iron(slow, 1.5, 1)
-    hi = HardIronEstimator()
-    hi.update(slow.t[:3000], slow.gyr[:3000], mag[:3000], slow.acc[:3000])
-    old = hi.state
-    old["vector"] = old["vector"][:89]
-    back = HardIronEstimator()
-    back.load_state(json.loads(json.dumps(old)))
+    hi, back, mag = _restored_from_the_first(slow, 89)
     np.testing.assert_array_equal(back.h, hi.h)
     assert back.norm_ratio == 1.0  # no spread on record yet
     out = back.update(slow.t[3000:], slow.gyr[3000:], mag[3000:], slow.acc[3000:])
