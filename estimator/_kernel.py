@@ -143,7 +143,7 @@ def _p_times(st, h, src, dst, nx):
 
 
 @kernel
-def _update_1(st, x, h, y, r, tilt_ok, nx, ph_ready=False):
+def _update_1(st, x, h, y, r, tilt_ok, nx, ph_ready):
     """Scalar Kalman update y = h·x + v, var(v) = r, on the error mean x (NX) and st.P.
 
     h holds the measurement row in h[:NX]; h[NX:] is scratch for P h (ph_ready: it holds P h
@@ -554,7 +554,7 @@ def _prior_pair(st, blk, p, x, h, y0, y1, r, nx, factor, adapt):
     else:
         for j in range(nx):
             h[j] = h[2 * NX + j]
-    _update_1(st, x, h, y1, r, True, nx)
+    _update_1(st, x, h, y1, r, True, nx, False)
     return down, factor
 
 
@@ -667,7 +667,7 @@ def _mag_update(st, blk, p, x, h, rest_gyr_norm, nx):
         )
     st.mag_gated_s = 0.0
     st.mag_innovation_lp += kl * (d - st.mag_innovation_lp)
-    _update_1(st, x, h, y, r, False, nx)
+    _update_1(st, x, h, y, r, False, nx, False)
     st.mag_heading_var_after = st.P[2, 2]
     st.mag_turned_since_update = 0.0
     return flags
@@ -894,13 +894,13 @@ def _rest_update(st, blk, p, x, h, nx):
         for j in range(nx):
             h[j] = 0.0
         h[X_B + k] = 1.0
-        _update_1(st, x, h, blk.rest_gyr_sum[k] / gn - st.gyro_bias[k], rb, True, nx)
+        _update_1(st, x, h, blk.rest_gyr_sum[k] / gn - st.gyro_bias[k], rb, True, nx, False)
     rz = p[P_ZUPT_STD] ** 2
     for k in range(2):
         for j in range(nx):
             h[j] = 0.0
         h[X_V + k] = 1.0
-        _update_1(st, x, h, -st.velocity[k], rz, True, nx)
+        _update_1(st, x, h, -st.velocity[k], rz, True, nx, False)
 
 
 @kernel
@@ -1369,6 +1369,7 @@ def run(p, f, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
     lead = p[P_PREDICT_AHEAD]
     cv = tilt_consider_var(p)
     ch = heading_consider_var(p)
+    x, h = f[0].work.x, f[0].work.h
     q0, q1, q2, q3 = st.quat[0], st.quat[1], st.quat[2], st.quat[3]
     r = qrotmat(q0, q1, q2, q3)
     for i in range(t.shape[0]):
@@ -1410,9 +1411,10 @@ def run(p, f, t, gyr, acc, mag, has_mag, out, rec, rec_n, want_rec):
         if m_ok:
             _accumulate_mag(blk, r, mx, my, mz)
         if blk.time_s >= period:
-            q0, q1, q2, q3 = _end_block(
-                st, blk, cache, p, f, q0, q1, q2, q3, rec, rec_n, want_rec, i
-            )
+            # the block's covariance work and corrections, on the state's q
+            _store_q(st, q0, q1, q2, q3)
+            _block_update(st, blk, cache, p, x, h, rec, rec_n, want_rec, i)
+            q0, q1, q2, q3 = st.quat[0], st.quat[1], st.quat[2], st.quat[3]
             r = qrotmat(q0, q1, q2, q3)
             flags |= st.last_flags
         else:
@@ -1710,15 +1712,6 @@ def _accumulate_mag(blk, r, mx, my, mz):
     blk.mag_count += 1
 
 
-@kernel
-def _end_block(st, blk, cache, p, f, q0, q1, q2, q3, rec, rec_n, want_rec, i):
-    """The block's time reached update_period_s: its covariance work and corrections
-    (`_block_update`) on the state's q. Returns the corrected q."""
-    _store_q(st, q0, q1, q2, q3)
-    _block_update(st, blk, cache, p, f[0].work.x, f[0].work.h, rec, rec_n, want_rec, i)
-    return st.quat[0], st.quat[1], st.quat[2], st.quat[3]
-
-
 @kernel(inline="always")
 def _set3(v, a, b, c):
     v[0] = a
@@ -1734,7 +1727,7 @@ def _store_q(st, q0, q1, q2, q3):
     st.quat[3] = q3
 
 
-@kernel(inline="always")
+@kernel(inline="llvm")
 def _output(out_q, out_b, out_std, out_cov, i, st, q0, q1, q2, q3, lead, cv, ch):
     """Sample i's outputs: q predicted `lead` s ahead, the bias, 1σ and covariance."""
     _write_q(out_q, i, q0, q1, q2, q3, st, lead)
@@ -1744,7 +1737,7 @@ def _output(out_q, out_b, out_std, out_cov, i, st, q0, q1, q2, q3, lead, cv, ch)
     _write_cov(out_cov, i, st, cv, ch)
 
 
-@kernel(inline="always")
+@kernel(inline="llvm")
 def _output_none(out_q, out_b, out_std, out_cov, i, st):
     """Sample i's outputs before the start: no orientation yet (NaN), the bias."""
     for k in range(4):

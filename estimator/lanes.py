@@ -20,9 +20,9 @@ from __future__ import annotations
 
 import inspect
 
-# The work in four parts, CPU-s on this machine, each with what it calls (measured one process
-# alone at load ~7, so read them as shares; `benchmarks/startup.py --compile` measures the parts:
-# 5.9 / 3.5 / 5.2 / 3.9, then `run` 2.8). A second process compiles "beside" then, once this
+# The work in four parts, CPU-s, each with what it calls (`benchmarks/startup.py --compile`
+# measures them, each alone; on a 2-core AMD EPYC host: beside 11.4 / block 3.9 / main 8.7 /
+# direct 7.1, then `run` 3.6; another host gave 5.9 / 3.5 / 5.2 / 3.9 / 2.8: read them as shares). A second process compiles "beside" then, once this
 # one has cached "main" (which holds the block update's other callees), "block"; this one
 # compiles "main", then "direct" (the rest of what `run` calls), then `run` with every part
 # cached. The second process also imports numba and the estimator (~1 s) before it starts.
@@ -47,8 +47,7 @@ LANES = {
         "nx_used",  # 0.1
     ),
     "block": (  # after "beside" and "main"
-        "_block_update",  # 1.5: linking and optimising its callees' code, mostly
-        "_end_block",  # 1.1: the same again, for the kernel `run` calls it through
+        "_block_update",  # 1.6: linking, optimising and building its callees' code, mostly
         "_detect_rest",  # 0.7
     ),
     "direct": (  # what else `run` calls

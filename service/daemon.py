@@ -174,6 +174,7 @@ class Daemon:
         self.degraded: str | None = "starting"
         self.stalls = 0
         self.rate_hz = 0.0
+        self.rate_measured = False  # rate_hz is 0 until the first status interval
         self.cpu_percent = 0.0
         self.emulator_cpu_percent = None  # simulated: the emulated chip's share of cpu_percent
         self._latency_ns: deque[int] = deque(maxlen=2000)
@@ -440,6 +441,7 @@ class Daemon:
         next_status = now + status_s
         next_wd = now
         next_display = now + display_s
+        shown_live = False
         last_status_samples, last_status_t, last_cpu = 0, now, time.process_time()
         last_emu_ns = 0
         self.last_sample_mono = now
@@ -494,6 +496,7 @@ class Daemon:
             if now >= next_status:
                 dt = now - last_status_t
                 self.rate_hz = (self.samples - last_status_samples) / dt
+                self.rate_measured = True
                 cpu = time.process_time()
                 self.cpu_percent = 100.0 * (cpu - last_cpu) / dt
                 if self.source is not None:
@@ -503,8 +506,11 @@ class Daemon:
                 last_status_samples, last_status_t, last_cpu = self.samples, now, cpu
                 self._publish_status()
                 next_status = now + status_s
-            if show and now >= next_display:
+            # the first estimate is shown as soon as it exists (not up to a second later):
+            # it is the line a user waits for; then one every display_s
+            if show and (now >= next_display or (not shown_live and self.last_est is not None)):
                 self._show(tty)
+                shown_live = shown_live or self.last_est is not None
                 next_display = now + display_s
             next_poll += poll_s
             delay = next_poll - time.monotonic()
@@ -691,7 +697,8 @@ class Daemon:
                 f"t={time.monotonic() - self.start_mono:7.1f}s  yaw {yaw:7.2f}°  pitch {pitch:6.2f}°  "
                 f"roll {roll:7.2f}°  q=[{w:+.3f} {x:+.3f} {y:+.3f} {z:+.3f}]  "
                 f"bias {bias[0]:+.2f} {bias[1]:+.2f} {bias[2]:+.2f} °/s  "
-                f"1σ {max(std):.2f}°  {self.rate_hz:6.1f} Hz"
+                f"1σ {max(std):.2f}°  "
+                + (f"{self.rate_hz:6.1f} Hz" if self.rate_measured else "   ... Hz")
             )
             if self.source is not None:
                 from replay.metrics import error_angles

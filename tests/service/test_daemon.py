@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -241,6 +242,10 @@ def test_simulate_flag_prints_a_live_line(tmp_path):
     lines = [x for x in lines + out.splitlines() if "yaw" in x]
     assert lines and "error vs truth" in lines[-1] and "Hz" in lines[-1]
     assert "level=info" in err and "sensor ready" in err
+    # the first estimate is shown at once, before the first status interval has measured the
+    # rate (not a display period later); the next lines give the rate
+    assert "... Hz" in lines[0]
+    assert re.search(r"\d+\.\d Hz", lines[1])
 
 
 def test_predict_ahead_follows_the_chip_delay_unless_configured():
