@@ -391,7 +391,7 @@ class Daemon:
 
         took = kernels.load(
             work, "orient daemon", show,
-            "first start only: ~25 s on 2 free cores; later starts load them in ~1 s",
+            "first start only: ~20 s on 2 free cores; later starts load them in ~1 s",
             stopped=lambda: self._stop,
         )  # fmt: skip
         if took is None:
