@@ -136,3 +136,39 @@ def test_inline_by_llvm_is_refused_for_a_kernel_python_calls():
 
     with pytest.raises(ValueError, match="private kernel only"):
         kernel(inline="llvm")(lambda x: x)
+
+
+def test_each_filter_kernel_is_compiled_for_one_signature(tmp_path):
+    # A kernel called with other argument types from two places is compiled (and on a first
+    # start, optimised and built) twice: `_update_1` was, once with its last argument given and
+    # once left to its default (numba types an omitted argument as a type of its own). The
+    # causal filter 6D and 9D in chunks, from an empty cache (a kernel loaded from the cache
+    # shows none of its callees' compiles), in a fresh process.
+    code = (
+        "from numba.core.registry import CPUDispatcher\n"
+        "from estimator import OrientationFilter, _kernel\n"
+        "from replay.synthetic import generate\n"
+        "rec = generate('slow-rotation', seed=1, duration_s=4.0, rate_hz=200.0)\n"
+        "for mag in (None, rec.mag):\n"
+        "    f = OrientationFilter(hard_iron=False)\n"
+        "    for s in (slice(0, 300), slice(300, None)):\n"
+        "        f.update(rec.t[s], rec.gyr[s], rec.acc[s], None if mag is None else mag[s])\n"
+        "compiled = [d for d in vars(_kernel).values() if isinstance(d, CPUDispatcher)]\n"
+        "print(sum(1 for d in compiled if d.overloads))\n"
+        "for d in compiled:\n"
+        "    if len(d.overloads) > 1:\n"
+        "        print(d.py_func.__name__, len(d.overloads))\n"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ESTIMATOR.parent,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    kernels, *twice = out.stdout.strip().splitlines()
+    assert int(kernels) > 30  # the callees were compiled here, not loaded with `run`
+    assert twice == [], f"compiled more than once: {twice}"
