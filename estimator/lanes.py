@@ -51,7 +51,7 @@ LANES = {
         "_detect_rest",  # 0.7
     ),
     "direct": (  # what else `run` calls
-        "_before_start",  # 1.2 (_rec_start, _store_packed)
+        "_before_start",  # 1.2 (_rec_start, _store_packed, _output, _output_none)
         "_start",  # 1.2 (_init_covariance, _heading_from_mag)
         "_integrate_gyro",  # 0.5
         "_integrate_force",  # 0.3

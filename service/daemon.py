@@ -508,9 +508,9 @@ class Daemon:
                 next_status = now + status_s
             # the first estimate is shown as soon as it exists (not up to a second later):
             # it is the line a user waits for; then one every display_s
-            if show and (now >= next_display or (not shown_live and self.last_est is not None)):
+            if show and (now >= next_display or (not shown_live and self._estimating())):
                 self._show(tty)
-                shown_live = shown_live or self.last_est is not None
+                shown_live = shown_live or self._estimating()
                 next_display = now + display_s
             next_poll += poll_s
             delay = next_poll - time.monotonic()
@@ -683,6 +683,12 @@ class Daemon:
             log.exception("status failed", extra=kv(error=str(exc)))
             return
         self.publisher.send(message.STATUS_TOPIC, payload)
+
+    def _estimating(self) -> bool:
+        """Whether the filter has given an orientation (it has none before a usable
+        accelerometer sample)."""
+        r = self._last_rec
+        return r is not None and bool(np.isfinite(r["quat"]).all())
 
     def _show(self, tty: bool) -> None:
         est = self.last_est

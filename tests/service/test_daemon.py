@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 import signal
 import subprocess
 import sys
@@ -242,10 +241,39 @@ def test_simulate_flag_prints_a_live_line(tmp_path):
     lines = [x for x in lines + out.splitlines() if "yaw" in x]
     assert lines and "error vs truth" in lines[-1] and "Hz" in lines[-1]
     assert "level=info" in err and "sensor ready" in err
-    # the first estimate is shown at once, before the first status interval has measured the
-    # rate (not a display period later); the next lines give the rate
-    assert "... Hz" in lines[0]
-    assert re.search(r"\d+\.\d Hz", lines[1])
+
+
+def test_the_first_live_line_comes_with_the_first_estimate(tmp_path):
+    # Not a display period later: it is the line a user waits for. Its rate is not measured yet
+    # (a status interval of 30 s here, so a starved machine cannot measure it first).
+    import selectors
+
+    cfg = tmp_path / "d.toml"
+    cfg.write_text("[publish]\nstatus_interval_s = 30\n")
+    sock = tmp_path / "s"
+    cmd = [
+        sys.executable, "-m", "service.cli", "daemon", "--simulate", "--config", str(cfg),
+        "--endpoint", f"ipc://{sock}e", "--control", f"ipc://{sock}c",
+    ]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, cwd=REPO
+    )
+    first = None
+    try:
+        sel = selectors.DefaultSelector()
+        sel.register(proc.stdout, selectors.EVENT_READ)
+        end = time.monotonic() + 60
+        while first is None and time.monotonic() < end:
+            if sel.select(timeout=1.0):
+                line = proc.stdout.readline()
+                first = line if "yaw" in line else None
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert first is not None, "no live line within 60 s"
+    assert "... Hz" in first and " 0.0 Hz" not in first, first
 
 
 def test_predict_ahead_follows_the_chip_delay_unless_configured():
