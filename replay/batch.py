@@ -81,6 +81,46 @@ def _is_single_log(p: Path) -> bool:
         return False
 
 
+def _reader_args(options: ReplayOptions) -> dict:
+    """What `runner.replay_log` passes the format's reader, from the options."""
+    from replay.formats.can_log import layout_from_spec
+
+    can_layout = None
+    if options.can_layout or options.can_signals:
+        can_layout = layout_from_spec(options.can_layout, options.can_signals)
+    return {
+        "format": options.format,
+        "topic": options.topic,
+        "mag_topic": options.mag_topic,
+        "can_layout": can_layout,
+        "reader_options": {
+            k: getattr(options, k)
+            for k in ("layout", "instance", "mag_instance")
+            if getattr(options, k) is not None
+        },
+    }
+
+
+def starts_with_mag(path: str, options: ReplayOptions, samples: int = 4096) -> bool:
+    """Whether the log's first `samples` have a magnetometer, read as the replay will read them
+    (a first run compiles the hard-iron estimate's kernel only then). A log the reader refuses
+    raises its error here, before any compile; its warnings are left to the replay."""
+    import warnings
+
+    args = _reader_args(options)
+    reader = args.pop("reader_options")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        chunks = formats.iter_read(path, samples=samples, **args, **reader)
+        try:
+            first = next(iter(chunks), None)
+        finally:
+            close = getattr(chunks, "close", None)
+            if close is not None:
+                close()
+    return first is not None and first.mag is not None
+
+
 def replay_one(
     path: str,
     options: ReplayOptions,
@@ -93,7 +133,6 @@ def replay_one(
     `progress`: a bar on a terminal (a single log; many logs have their own bar); `threads`:
     read ahead and write behind in threads (`runner.replay_log`)."""
     from replay import runner
-    from replay.formats.can_log import layout_from_spec
 
     calibrate = None
     if options.calibration:
@@ -103,28 +142,17 @@ def replay_one(
             options.force_calibration,
             dict(options.filter_params),
         )
-    can_layout = None
-    if options.can_layout or options.can_signals:
-        can_layout = layout_from_spec(options.can_layout, options.can_signals)
     replay = runner.replay_log(
         path,
         offline=options.offline,
         use_mag=options.use_mag,
-        format=options.format,
-        topic=options.topic,
-        mag_topic=options.mag_topic,
-        can_layout=can_layout,
         output=output,
         calibrate=calibrate,
         params=dict(options.filter_params),
         progress=progress,
         threads=threads,
-        reader_options={
-            k: getattr(options, k)
-            for k in ("layout", "instance", "mag_instance")
-            if getattr(options, k) is not None
-        },
         mcap_options={"frame_id": options.frame_id, "world": options.world, "tf": options.tf},
+        **_reader_args(options),
     )
     if plot:
         from replay import plots

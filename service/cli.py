@@ -287,7 +287,10 @@ def _run_replay(args) -> int:
     from service import kernels
 
     # a first run: the kernels compiled in several processes, with progress
-    kernels.before_estimating("orient replay", dict(params), use_mag=not args.no_mag)
+    # one log: its first samples say whether it has a magnetometer (and a log the reader
+    # refuses is said before any compile); many logs: any may have one
+    has_mag = None if many else (lambda: batch.starts_with_mag(paths[0], options))
+    kernels.before_estimating("orient replay", dict(params), not args.no_mag, has_mag)
     if not many:
         summary, replay = batch.replay_one(paths[0], options, args.output, args.plot, progress=True)
         for note in summary["notes"]:

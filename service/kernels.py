@@ -229,23 +229,27 @@ def warm_scoring() -> None:
         pass
 
 
-def before_estimating(command: str, params: dict, use_mag: bool = True) -> float | None:
+def before_estimating(
+    command: str, params: dict, use_mag: bool = True, has_mag=None
+) -> float | None:
     """Before `orient replay` or `orient demo` (`command`): on a first run (the filter's kernel,
     or the hard-iron estimate's when a magnetometer may be fused, not in numba's cache), compile
     them in lanes and a process of their own, with progress (`load`); returns its seconds, or
     None when all was cached (the command then loads them itself, ~1 s; a replay while its
-    parser reads ahead)."""
+    parser reads ahead). `has_mag()`, asked only when the hard-iron kernel is not cached: whether
+    the log has a magnetometer (None: it may; a log without one then skips that ~16 CPU-s)."""
     from estimator import hard_iron, lanes
     from estimator.filter import HARD_IRON_DEFAULT
     from replay.runner import warm_up
 
     chosen = params.get("hard_iron", HARD_IRON_DEFAULT)
     with_hard_iron = use_mag and chosen is not False and chosen is not None
+    if with_hard_iron and has_mag is not None and not hard_iron.kernel_is_cached():
+        with_hard_iron = has_mag()
     if lanes.run_is_cached() and not (with_hard_iron and not hard_iron.kernel_is_cached()):
         return None
 
     def work(helpers: list) -> None:
-        # a log's magnetometer shows only once it is read: compiled for any log that may have one
         beside = compile_hard_iron(helpers) if with_hard_iron else None
         compile_in_lanes(helpers, then="from service.kernels import warm_scoring; warm_scoring()")
         warm_up(params)  # `run`, every lane loaded from the cache
@@ -253,5 +257,5 @@ def before_estimating(command: str, params: dict, use_mag: bool = True) -> float
 
     return load(
         work, command, True,
-        "first run only: ~30 s on 2 free cores; later runs load them in ~1 s",
+        "first run only: ~20 s on 2 free cores, ~30 with a magnetometer; later runs ~1 s",
     )  # fmt: skip
