@@ -4,6 +4,8 @@ import dataclasses
 import subprocess
 import sys
 
+import pytest
+
 from service.kernels import Helpers
 
 
@@ -50,6 +52,9 @@ def test_a_log_s_first_samples_say_whether_it_has_a_magnetometer(tmp_path):
     assert not starts_with_mag(str(without), options)
     mcap = _log(tmp_path / "9d.mcap", "slow-rotation", mag=True)
     assert starts_with_mag(str(mcap), options)
+    # read with the replay's own options: a magnetometer topic the log lacks is refused here
+    with pytest.raises(ValueError, match="/nope"):
+        starts_with_mag(str(mcap), ReplayOptions(mag_topic="/nope"))
 
 
 def test_a_first_replay_of_a_log_without_magnetometer_skips_the_hard_iron_compile(monkeypatch):
@@ -72,6 +77,10 @@ def test_a_first_replay_of_a_log_without_magnetometer_skips_the_hard_iron_compil
     # --no-mag, or the estimate switched off: not asked
     assert kernels.before_estimating("orient replay", {}, False, has(True)) is None
     assert kernels.before_estimating("orient replay", {"hard_iron": False}, True, has(True)) is None
+    assert asked == [False, True]
+    # the hard-iron kernel cached: the log is not read ahead
+    monkeypatch.setattr(hard_iron, "kernel_is_cached", lambda: True)
+    assert kernels.before_estimating("orient replay", {}, True, has(True)) is None
     assert asked == [False, True]
 
 
