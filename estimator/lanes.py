@@ -22,7 +22,8 @@ import inspect
 
 # The work in four parts, CPU-s, each with what it calls (`benchmarks/startup.py --compile`
 # measures them, each alone; on a 2-core AMD EPYC host: beside 11.4 / block 3.9 / main 8.7 /
-# direct 7.1, then `run` 3.6; another host gave 5.9 / 3.5 / 5.2 / 3.9 / 2.8: read them as shares). A second process compiles "beside" then, once this
+# direct 7.1, then `run` 3.6; another host gave 5.9 / 3.5 / 5.2 / 3.9 / 2.8: read them as
+# shares). A second process compiles "beside" then, once this
 # one has cached "main" (which holds the block update's other callees), "block"; this one
 # compiles "main", then "direct" (the rest of what `run` calls), then `run` with every part
 # cached. The second process also imports numba and the estimator (~1 s) before it starts.

@@ -244,13 +244,14 @@ def before_estimating(
 
     chosen = params.get("hard_iron", HARD_IRON_DEFAULT)
     with_hard_iron = use_mag and chosen is not False and chosen is not None
-    if with_hard_iron and has_mag is not None and not hard_iron.kernel_is_cached():
-        with_hard_iron = has_mag()
-    if lanes.run_is_cached() and not (with_hard_iron and not hard_iron.kernel_is_cached()):
+    hard_iron_missing = with_hard_iron and not hard_iron.kernel_is_cached()
+    if hard_iron_missing and has_mag is not None:
+        hard_iron_missing = has_mag()
+    if lanes.run_is_cached() and not hard_iron_missing:
         return None
 
     def work(helpers: list) -> None:
-        beside = compile_hard_iron(helpers) if with_hard_iron else None
+        beside = compile_hard_iron(helpers) if hard_iron_missing else None
         compile_in_lanes(helpers, then="from service.kernels import warm_scoring; warm_scoring()")
         warm_up(params)  # `run`, every lane loaded from the cache
         wait(beside)
