@@ -39,6 +39,7 @@ from mcap.records import (
 from mcap.stream_reader import StreamReader as _StreamReader
 from numba import njit
 
+from replay.formats.packing import store_le
 from replay.formats.pools import pool
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -76,13 +77,6 @@ except ImportError:  # pragma: no cover - isal is a dependency; zlib is the same
     _crc32 = zlib.crc32
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _put_le(out, at, value, nbytes):
-    """`value` (uint64) as `nbytes` little-endian bytes at out[at:]."""
-    for b in range(nbytes):
-        out[at + b] = (value >> np.uint64(8 * b)) & np.uint64(0xFF)
-
-
 @njit(cache=True, nogil=True)
 def _message_heads(out, record, channel, first_sequence, log_time):
     """The heads of `log_time.size` Message records laid `record` bytes apart in the uint8 array
@@ -92,12 +86,11 @@ def _message_heads(out, record, channel, first_sequence, log_time):
     for i in range(log_time.shape[0]):
         p = i * record
         out[p] = 5  # Opcode.MESSAGE
-        _put_le(out, p + 1, length, 8)
-        _put_le(out, p + 9, np.uint64(channel), 2)
-        _put_le(out, p + 11, np.uint64((first_sequence + i) & 0xFFFFFFFF), 4)
-        stamp = np.uint64(log_time[i])
-        _put_le(out, p + 15, stamp, 8)
-        _put_le(out, p + 23, stamp, 8)
+        store_le(out, p + 1, length)
+        store_le(out, p + 9, np.uint16(channel))
+        store_le(out, p + 11, np.uint32((first_sequence + i) & 0xFFFFFFFF))
+        store_le(out, p + 15, log_time[i])
+        store_le(out, p + 23, log_time[i])
 
 
 class _Batch:

@@ -15,6 +15,9 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
+
+from replay.formats.packing import copy_in, store_le
 
 CDR_LE = b"\x00\x01\x00\x00"  # encapsulation header: plain CDR, little endian
 
@@ -109,31 +112,64 @@ class Layout:
         """Write N messages into the flat uint8 array `buf`: message i at `start + i * stride`
         (so straight into the records of an MCAP chunk, without a copy)."""
         n = t_ns.shape[0]
-        rows = np.ndarray((n, self.size), np.uint8, buffer=buf, offset=start, strides=(stride, 1))
-        # A field the same in every message (a covariance) goes into the template once, which
-        # every row copies anyway; only the per-message fields are written row by row.
-        template = None
-        per_row = []
+        if buf.dtype != np.uint8 or buf.ndim != 1 or not buf.flags.c_contiguous:
+            raise ValueError(
+                f"buf must be a flat contiguous uint8 array, got {buf.dtype} {buf.shape}"
+            )
+        if n and (
+            start < 0 or stride < self.size or start + (n - 1) * stride + self.size > buf.size
+        ):
+            raise ValueError(
+                f"{n} messages of {self.size} bytes {stride} bytes apart from byte {start} do "
+                f"not fit in {buf.size} bytes"
+            )
+        template, fields = self._prepared(n, values)
+        _encode_rows(
+            buf,
+            start,
+            stride,
+            template,
+            self.stamp,
+            _frozen(t_ns, np.int64),
+            *fields,
+        )
+
+    def _prepared(self, n: int, values: dict) -> tuple[np.ndarray, list]:
+        """What `_encode_rows` writes: the template with the fields that are the same in every
+        message (a covariance, given as (count,)) already in it, and the others as `_SLOTS`
+        pairs of (n, count) float64 values and the byte offset (count,) of each of their columns
+        in a message (a quaternion's columns go to ROS's x, y, z, w places: no reordered copy)."""
+        fields, same = [], []
         for name, value in values.items():
             offset, count = self.floats[name]
             value = np.asarray(value, dtype=np.float64)
-            if name == "quat":
-                value = _to_ros(value)
-            if value.ndim < 2:
-                if template is None:
-                    template = np.frombuffer(self.template, dtype=np.uint8).copy()
-                same = np.ascontiguousarray(np.broadcast_to(value, (count,)), dtype="<f8")
-                template[offset : offset + 8 * count] = same.view(np.uint8)
+            if value.ndim == 2 and value.shape[0] == 1 and n != 1:
+                value = value[0]  # one row for every message
+            if value.shape == (count,):
+                same.append((name, value))
+            elif value.shape == (n, count):
+                fields += [_frozen(value), _places(offset, count, name == "quat")]
             else:
-                per_row.append((offset, count, value))
+                raise ValueError(
+                    f"{name} must be ({n}, {count}) or ({count},) float64, got {value.shape}"
+                )
+        return self._template(same), fields + _NO_FIELD * (_SLOTS - len(fields) // 2)
+
+    def _template(self, same: list) -> np.ndarray:
+        """The template with the fields of `same` [(name, (count,) values)] in it (kept: a
+        writer gives the same covariances with every batch)."""
+        key = (self.template, *self.floats.items(), *((n, v.tobytes()) for n, v in same))
+        template = _TEMPLATES.get(key)
         if template is None:
-            template = np.frombuffer(self.template, dtype=np.uint8)
-        rows[:] = template
-        sec, nsec = np.divmod(np.asarray(t_ns, dtype=np.int64), 1_000_000_000)
-        self._field(buf, start, stride, n, self.stamp, 1, "<i4")[:, 0] = sec
-        self._field(buf, start, stride, n, self.stamp + 4, 1, "<u4")[:, 0] = nsec
-        for offset, count, value in per_row:
-            self._field(buf, start, stride, n, offset, count, "<f8")[:] = value
+            body = bytearray(self.template)
+            for name, value in same:
+                offset, count = self.floats[name]
+                value = _to_ros(value) if name == "quat" else value
+                body[offset : offset + 8 * count] = value.astype("<f8").tobytes()
+            if len(_TEMPLATES) > 256:  # bounded: covariances that change with every batch
+                _TEMPLATES.clear()
+            template = _TEMPLATES[key] = _frozen(np.frombuffer(body, np.uint8), np.uint8)
+        return template
 
     @staticmethod
     def _field(buf, start, stride, n, offset, count, dtype) -> np.ndarray:
@@ -202,3 +238,57 @@ def layout_of(typename: str, payload: bytes) -> Layout | None:
 @functools.lru_cache(maxsize=64)
 def _built(typename: str, strings: tuple) -> Layout:
     return Layout.build(TYPES[typename], dict(strings))
+
+
+# The most float fields a message type has: `_encode_rows` takes that many (values, places)
+# pairs, the unused ones empty, so it is compiled once for every type.
+_SLOTS = max(sum(f[0] == "f64" for f in fields) for fields in TYPES.values())
+
+
+def _frozen(a, dtype=np.float64) -> np.ndarray:
+    """`a` as a contiguous read-only array of `dtype`: numba types read-only and writeable
+    arrays apart, so every array `_encode_rows` only reads is given to it read-only (one
+    compiled signature, whatever the caller's arrays are)."""
+    a = np.ascontiguousarray(a, dtype=dtype).view()
+    a.flags.writeable = False
+    return a
+
+
+@functools.lru_cache(maxsize=256)
+def _places(offset: int, count: int, quat: bool) -> np.ndarray:
+    """Byte offsets of the `count` float64 columns of a field at `offset`; a quaternion's
+    [w, x, y, z] columns at ROS's x, y, z, w places."""
+    columns = np.arange(count, dtype=np.int64)
+    return _frozen(offset + 8 * ((columns + 3) % 4 if quat else columns), np.int64)
+
+
+_TEMPLATES: dict = {}  # (a layout, its constant fields' bytes) -> template (`Layout._template`)
+_NO_FIELD = [_frozen(np.empty((0, 0))), _frozen(np.empty(0), np.int64)]
+
+
+@njit(cache=True, nogil=True)
+def _encode_rows(
+    buf, start, stride, template, stamp, t_ns, v0, p0, v1, p1, v2, p2, v3, p3, v4, p4, v5, p5
+):
+    """Messages i = 0..N-1 into the flat uint8 `buf` at `start + i * stride`: the template, the
+    stamp (`t_ns` (N,) int64 ns as int32 s and uint32 ns at byte `stamp`), and each float64
+    field `vk` (N, count) with its column j at byte `pk[j]`, little endian. One pass a message,
+    where NumPy took one strided pass over the whole batch a field."""
+    for i in range(t_ns.shape[0]):
+        p = start + i * stride
+        copy_in(buf, p, template)
+        sec = t_ns[i] // 1_000_000_000  # floor: the nanoseconds are never negative
+        store_le(buf, p + stamp, np.int32(sec))
+        store_le(buf, p + stamp + 4, np.uint32(t_ns[i] - sec * 1_000_000_000))
+        _put_row(buf, p, v0, p0, i)
+        _put_row(buf, p, v1, p1, i)
+        _put_row(buf, p, v2, p2, i)
+        _put_row(buf, p, v3, p3, i)
+        _put_row(buf, p, v4, p4, i)
+        _put_row(buf, p, v5, p5, i)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _put_row(buf, p, values, places, i):
+    for j in range(places.shape[0]):
+        store_le(buf, p + places[j], values[i, j])

@@ -97,6 +97,69 @@ def test_fields_the_same_in_every_message_are_the_bytes_rosbags_writes():
     assert again == bytes(STORE.serialize_cdr(zeros, "sensor_msgs/msg/Imu"))
 
 
+def test_messages_laid_into_a_buffer_leave_the_bytes_between_them_alone():
+    # encode_into writes each message at start + i * stride of a larger buffer (an MCAP chunk's
+    # records): with the compiled stores, what lies between them must stay as it was, and a
+    # batch that would not fit is refused before anything is written.
+    rng = np.random.default_rng(7)
+    t = np.array([3, 1_000_000_000, 1_700_000_000_999_999_999])
+    w, a = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    layout = ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": "imu_link"})
+    start, stride = 31, layout.size + 40
+    buf = rng.integers(0, 256, start + 3 * stride, dtype=np.uint8)
+    before = buf.copy()
+    layout.encode_into(buf, start, stride, t, {"angular_velocity": w, "linear_acceleration": a})
+    for k in range(3):
+        at = start + k * stride
+        msg = imu_msg(int(t[k]), "imu_link", np.array([1.0, 0, 0, 0]), np.zeros(9), w[k], a[k])
+        msg.orientation = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=0.0)
+        expected = bytes(STORE.serialize_cdr(msg, "sensor_msgs/msg/Imu"))
+        assert buf[at : at + layout.size].tobytes() == expected
+        gap = slice(at + layout.size, at + stride)
+        assert buf[gap].tobytes() == before[gap].tobytes()
+    assert buf[:start].tobytes() == before[:start].tobytes()
+    with pytest.raises(ValueError, match="do not fit"):
+        layout.encode_into(buf, start + 41, stride, t, {"angular_velocity": w})
+    with pytest.raises(ValueError, match=r"angular_velocity must be \(3, 3\)"):
+        layout.encode(t, {"angular_velocity": w[:2]})
+
+
+def test_stamps_before_1970_are_seconds_and_nanoseconds_as_rosbags_writes_them():
+    # builtin_interfaces/Time is int32 seconds and uint32 nanoseconds in [0, 1e9): a stamp 1 ns
+    # before the epoch is sec -1, nanosec 999999999.
+    t = np.array([-1, -1_500_000_000, 0])
+    layout = ros_cdr.Layout.build(ros_cdr.VECTOR3_STAMPED, {"frame_id": "imu_link"})
+    v = np.arange(9.0).reshape(3, 3)
+    rows = layout.encode(t, {"vector": v})
+    for k in range(3):
+        sec, nsec = divmod(int(t[k]), 10**9)
+        stamp = T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
+        msg = T["geometry_msgs/msg/Vector3Stamped"](
+            header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="imu_link"), vector=vec(v[k])
+        )
+        assert rows[k].tobytes() == bytes(
+            STORE.serialize_cdr(msg, "geometry_msgs/msg/Vector3Stamped")
+        )
+
+
+def test_the_encoder_is_compiled_once_for_every_message_type_and_kind_of_array():
+    # One compiled signature whatever the type (fields padded to a fixed count), and whether
+    # the caller's arrays are writeable, read-only or slices: a new signature would be a
+    # compile in the middle of a replay.
+    rng = np.random.default_rng(2)
+    t = np.arange(4, dtype=np.int64)
+    frozen = rng.normal(size=(4, 3))
+    frozen.flags.writeable = False
+    for fields in ros_cdr.TYPES.values():
+        layout = ros_cdr.Layout.build(fields, {"frame_id": "a", "child_frame_id": "b"})
+        for name, (_, count) in layout.floats.items():
+            layout.encode(t, {name: rng.normal(size=(8, count))[::2]})
+            layout.encode(t[::-1].copy(), {name: rng.normal(size=count)})
+        layout.encode(t, {})
+    ros_cdr.Layout.build(ros_cdr.IMU, {"frame_id": "a"}).encode(t, {"angular_velocity": frozen})
+    assert len(ros_cdr._encode_rows.signatures) == 1
+
+
 def test_magnetic_field_and_tf_bytes_equal_rosbags():
     ns = 12_345_678_901
     m = np.array([[2.0e-5, -1.0e-5, -4.2e-5]])
