@@ -29,8 +29,8 @@ class Aligner:
         self._imu: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._pending = 0
         self._latest = {name: np.iinfo(np.int64).min for name in self._streams - {"imu"}}
-        self._mag = (np.empty(0, np.int64), np.empty((0, 3)))  # what is still needed
-        self._truth = (np.empty(0, np.int64), np.empty((0, 4)))
+        # per stream other than "imu": [pieces (stamps, values) still needed, out of order?]
+        self._parts = {name: [[], False] for name in ("mag", "truth")}
         self._held_mag = np.full(3, np.nan)  # the latest magnetometer value already passed
 
     def add(self, stream: str, t_ns: np.ndarray, values: np.ndarray, acc: np.ndarray | None = None):
@@ -41,17 +41,33 @@ class Aligner:
             self._imu.append((t_ns, values, acc))
             self._pending += t_ns.size
             return
-        old_t, old_v = self._mag if stream == "mag" else self._truth
-        merged = (np.concatenate([old_t, t_ns]), np.concatenate([old_v, values]))
-        in_order = (not old_t.size or old_t[-1] <= t_ns[0]) and bool(np.all(t_ns[1:] >= t_ns[:-1]))
-        if not in_order:  # (a stable sort of a sorted batch would change nothing)
-            order = np.argsort(merged[0], kind="stable")
-            merged = (merged[0][order], merged[1][order])
-        if stream == "mag":
-            self._mag = merged
-        else:
-            self._truth = merged
+        # Kept as pieces and joined once per chunk (`_held`): joining at every batch copied
+        # what was pending again each time.
+        pieces = self._parts[stream]
+        if not pieces[1] and (
+            (pieces[0] and pieces[0][-1][0][-1] > t_ns[0])
+            or not bool(np.all(t_ns[1:] >= t_ns[:-1]))
+        ):
+            pieces[1] = True  # out of order: stable-sorted when joined
+        pieces[0].append((t_ns, np.asarray(values, dtype=np.float64)))
         self._latest[stream] = max(self._latest[stream], int(t_ns.max()))
+
+    def _held(self, stream: str) -> tuple[np.ndarray, np.ndarray]:
+        """The `stream`'s pending (stamps, values), joined and in stamp order."""
+        pieces, width = self._parts[stream], 3 if stream == "mag" else 4
+        if len(pieces[0]) != 1:
+            t = np.concatenate([p[0] for p in pieces[0]]) if pieces[0] else np.empty(0, np.int64)
+            v = np.concatenate([p[1] for p in pieces[0]]) if pieces[0] else np.empty((0, width))
+            pieces[0] = [(t, v)]
+        t, v = pieces[0][0]
+        if pieces[1]:  # a stable sort: equal stamps keep the log's order
+            order = np.argsort(t, kind="stable")
+            t, v = t[order], v[order]
+            pieces[0], pieces[1] = [(t, v)], False
+        return t, v
+
+    def _keep(self, stream: str, t: np.ndarray, v: np.ndarray) -> None:
+        self._parts[stream] = [[(t, v)] if t.size else [], False]
 
     def chunks(self, final: bool = False) -> Iterator[Recording]:
         """Chunks whose every sample the other streams have passed (all of them when `final`)."""
@@ -92,7 +108,7 @@ class Aligner:
             self._t0 = int(t[0])
         mag = None
         if "mag" in self._streams:
-            mt, mv = self._mag
+            mt, mv = self._held("mag")
             idx = np.searchsorted(mt, t, side="right") - 1
             mag = np.where(
                 (idx >= 0)[:, None],
@@ -104,16 +120,17 @@ class Aligner:
                 if used >= 0:
                     self._held_mag = mv[used].copy()
                 # Keep from the last value used on: it is held for the next samples.
-                self._mag = (mt[max(used, 0) :], mv[max(used, 0) :])
+                self._keep("mag", mt[max(used, 0) :], mv[max(used, 0) :])
         quat = None
         if "truth" in self._streams:
-            qt, qv = self._truth
+            qt, qv = self._held("truth")
             quat = np.full((t.size, 4), np.nan)
             if qt.size:
                 idx = np.clip(np.searchsorted(qt, t), 0, qt.size - 1)
                 hit = qt[idx] == t
                 quat[hit] = qv[idx[hit]]
-                self._truth = (qt[qt > t[-1]], qv[qt > t[-1]])
+                later = qt > t[-1]
+                self._keep("truth", qt[later], qv[later])
         meta = dict(self._meta, t_ns=t, t0_ns=self._t0)
         return Recording(
             t=(t - self._t0).astype(np.float64) / 1e9,
