@@ -633,7 +633,8 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
                 chunks += 1
                 try:
                     buf, table = mcap_bulk.chunk_records(record)
-                    for row in table[(table[:, 0] == 0x03) | (table[:, 0] == 0x04)]:
+                    ops = table[:, 0]
+                    for row in table[(ops == 0x03) | (ops == 0x04)]:
                         parsed = mcap_bulk.parse_schema_or_channel(
                             buf, int(row[0]), int(row[1]), int(row[2])
                         )
@@ -650,20 +651,20 @@ def _messages(path: str, wanted=None) -> Iterator[tuple[str, str, np.ndarray, ob
                         stacklevel=3,
                     )
                     continue
-                messages = table[table[:, 0] == 0x05]
+                messages = table[ops == 0x05]
                 ids = messages[:, 3]
-                # Mostly one channel a chunk (our writer's batches): no sort for that.
+                # Mostly one channel a chunk (our writer's batches): no sort nor split for that.
                 one = ids.size and ids[0] == ids[-1] and np.all(ids == ids[0])
                 for channel_id in ids[:1] if one else np.unique(ids):
-                    mine = messages[:, 3] == channel_id
+                    mine = messages if one else messages[ids == channel_id]
                     known = channels.get(int(channel_id))
                     if known is None:
-                        unknown += int(np.count_nonzero(mine))
+                        unknown += mine.shape[0]
                         continue
                     topic, schema = known
-                    count += int(np.count_nonzero(mine))
+                    count += mine.shape[0]
                     if wanted is None or wanted(topic):
-                        t, payloads = mcap_bulk.message_rows(buf, messages[mine])
+                        t, payloads = mcap_bulk.message_rows(buf, mine)
                         yield topic, schema, t, payloads
     if unknown:
         warnings.warn(
