@@ -29,42 +29,45 @@ _SOURCES = (
 _STAMP = "orient-kernels.stamp"
 
 
-def _digest() -> str:
+def _digest(folder: Path, sources: tuple[str, ...]) -> str:
     import numba
 
     h = hashlib.sha256(numba.__version__.encode())
-    for name in _SOURCES:
-        h.update((_HERE / name).read_bytes())
+    for name in sources:
+        h.update((folder / name).read_bytes())
     return h.hexdigest()
 
 
-def _cache_dirs() -> list[Path]:
-    """Where numba keeps these modules' cache: under NUMBA_CACHE_DIR if set, else beside them."""
+def _cache_dirs(folder: Path) -> list[Path]:
+    """Where numba keeps `folder`'s modules' cache: under NUMBA_CACHE_DIR if set, else beside
+    them."""
     root = os.environ.get("NUMBA_CACHE_DIR")
     if not root:
-        return [_HERE / "__pycache__"]
+        return [folder / "__pycache__"]
     try:  # numba names the folder after the sources' folder and a hash of its path
         from numba.core.caching import _CacheLocator
 
-        return [Path(root) / _CacheLocator.get_suitable_cache_subpath(str(_HERE / "x.py"))]
+        return [Path(root) / _CacheLocator.get_suitable_cache_subpath(str(folder / "x.py"))]
     except (ImportError, AttributeError):  # older numba: the path itself
-        return [Path(root) / str(_HERE).lstrip(os.sep)]
+        return [Path(root) / str(folder).lstrip(os.sep)]
 
 
-def refresh() -> None:
-    """Drop cached kernels built from other sources than these (best effort: never raises).
+def refresh(folder: Path = _HERE, sources: tuple[str, ...] = _SOURCES) -> None:
+    """Drop the cached kernels of `sources` (files in `folder`; the estimator's by default) when
+    any of those files changed since they were compiled (best effort: never raises). Another
+    package whose kernels inline code from a second file calls it for its own folder.
 
     A cache folder that does not exist yet is created with the stamp: otherwise the next process
     would find the kernels a first one compiled there without a stamp, and drop them (a first
     daemon start's second process dropped the first's)."""
     try:
-        digest = _digest()
-        for d in _cache_dirs():
+        digest = _digest(folder, sources)
+        for d in _cache_dirs(folder):
             stamp = d / _STAMP
             if stamp.is_file() and stamp.read_text() == digest:
                 continue
             if d.is_dir():
-                for name in _SOURCES:
+                for name in sources:
                     for f in d.glob(f"{name[:-3]}.*.nb[ic]"):
                         f.unlink(missing_ok=True)
             else:

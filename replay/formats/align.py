@@ -58,8 +58,9 @@ class Aligner:
         if len(pieces[0]) != 1:
             t = np.concatenate([p[0] for p in pieces[0]]) if pieces[0] else np.empty(0, np.int64)
             v = np.concatenate([p[1] for p in pieces[0]]) if pieces[0] else np.empty((0, width))
-            pieces[0] = [(t, v)]
-        t, v = pieces[0][0]
+            pieces[0] = [(t, v)] if t.size else []  # no empty piece: `add` reads the last's end
+        else:
+            t, v = pieces[0][0]
         if pieces[1]:  # a stable sort: equal stamps keep the log's order
             order = np.argsort(t, kind="stable")
             t, v = t[order], v[order]

@@ -89,8 +89,9 @@ def _message_heads(out, record, channel, first_sequence, log_time):
         store_le(out, p + 1, length)
         store_le(out, p + 9, np.uint16(channel))
         store_le(out, p + 11, np.uint32((first_sequence + i) & 0xFFFFFFFF))
-        store_le(out, p + 15, log_time[i])
-        store_le(out, p + 23, log_time[i])
+        stamp = np.int64(log_time[i])  # 8 bytes whatever the array's integer type
+        store_le(out, p + 15, stamp)
+        store_le(out, p + 23, stamp)
 
 
 class _Batch:

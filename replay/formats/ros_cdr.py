@@ -12,6 +12,7 @@ ROS stores quaternions `x, y, z, w`; here they are converted from and to our `[w
 from __future__ import annotations
 
 import functools
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -112,9 +113,14 @@ class Layout:
         """Write N messages into the flat uint8 array `buf`: message i at `start + i * stride`
         (so straight into the records of an MCAP chunk, without a copy)."""
         n = t_ns.shape[0]
-        if buf.dtype != np.uint8 or buf.ndim != 1 or not buf.flags.c_contiguous:
+        start, stride = operator.index(start), operator.index(stride)  # Python ints: no wrap
+        if (
+            buf.dtype != np.uint8 or buf.ndim != 1 or not buf.flags.c_contiguous
+            or not buf.flags.writeable
+        ):  # fmt: skip
             raise ValueError(
-                f"buf must be a flat contiguous uint8 array, got {buf.dtype} {buf.shape}"
+                f"buf must be a flat, contiguous, writeable uint8 array, got {buf.dtype} "
+                f"{buf.shape}{'' if buf.flags.writeable else ' (read-only)'}"
             )
         if n and (
             start < 0 or stride < self.size or start + (n - 1) * stride + self.size > buf.size
