@@ -3,13 +3,20 @@
 May import NumPy and numba only; never `drivers`, `replay` or `service`.
 """
 
-from ._jit_cache import refresh as _refresh_jit_cache
+from ._jit_cache import refresh as refresh_kernel_cache
 
-_refresh_jit_cache()  # before any compiled kernel is imported
+refresh_kernel_cache()  # before any compiled kernel is imported
 
 from ._estimate import FilterFlag, OrientationEstimate  # noqa: E402
 from .filter import OrientationFilter  # noqa: E402
 from .params import FilterParams  # noqa: E402
 from .smoother import smooth  # noqa: E402
 
-__all__ = ["FilterFlag", "FilterParams", "OrientationEstimate", "OrientationFilter", "smooth"]
+__all__ = [
+    "FilterFlag",
+    "FilterParams",
+    "OrientationEstimate",
+    "OrientationFilter",
+    "refresh_kernel_cache",
+    "smooth",
+]

@@ -21,14 +21,14 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from estimator._jit_cache import refresh as _refresh_cache
+from estimator import refresh_kernel_cache
 
 if sys.byteorder != "little":  # pragma: no cover - every platform we run on is little endian
     raise ImportError("the MCAP and CDR writers need a little-endian machine")
 
 # numba checks a cached kernel against its own file only, and these stores are compiled into the
 # kernels of the modules below: a change here (an update) must drop theirs, as the estimator's.
-_refresh_cache(Path(__file__).resolve().parent, ("packing.py", "ros_cdr.py", "mcap_bulk.py"))
+refresh_kernel_cache(Path(__file__).resolve().parent, ("packing.py", "ros_cdr.py", "mcap_bulk.py"))
 
 
 def _bytes(ty) -> bool:
