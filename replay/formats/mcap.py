@@ -433,6 +433,12 @@ class McapWriter(RosMessages):
 # and compressing it is most of the writing. Level -3 compresses ~1.3x faster than level 1 for a
 # file ~13% larger (measured on a 1 kHz replay, benchmarks/replay.py); any zstd reader reads it.
 ESTIMATES_LEVEL = -3
+# Chunk size of `orient replay -o x.mcap`: a chunk costs Python per topic (its batch, its Message
+# Index, a compressor) however big it is, and that Python holds the GIL the replay's other threads
+# wait for; 4 MiB chunks (1 MiB for recordings) made a 10-minute MCAP replay 1.53 -> 1.37 s and a
+# bag's 1.82 -> 1.50 s, the file the same size. A reader seeking to one message decompresses
+# at most 4 MiB (~2 ms); Foxglove and mcap's readers take any chunk size.
+ESTIMATES_CHUNK_BYTES = 4 << 20
 
 
 class EstimatesMcapWriter:
@@ -458,6 +464,7 @@ class EstimatesMcapWriter:
         # it readable up to the last chunk, which is in the OS's hands. Recordings fsync.
         self._writer = McapWriter(
             path,
+            chunk_bytes=ESTIMATES_CHUNK_BYTES,
             level=level,
             workers=workers,
             frame_id=frame_id,

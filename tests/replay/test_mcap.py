@@ -421,7 +421,9 @@ def test_a_threaded_replay_output_decodes_in_mcap_ros2_to_the_log_and_the_filter
     rec = synthetic.generate("slow-rotation", seed=5, duration_s=12, rate_hz=1000)
     log, out = tmp_path / "log.mcap", tmp_path / "out.mcap"
     formats.write(log, rec)
-    monkeypatch.setattr(runner, "CHUNK", 1500)  # replay chunks across the file's 1 MiB chunks
+    # replay chunks across the file's chunks, made 1 MiB here (an estimates file's are 4 MiB)
+    monkeypatch.setattr(runner, "CHUNK", 1500)
+    monkeypatch.setattr(mcap, "ESTIMATES_CHUNK_BYTES", 1 << 20)
     runner.replay_log(str(log), output=str(out), progress=False)
     whole = runner.run(formats.read(log), progress=False).estimate
     with open(out, "rb") as f:
