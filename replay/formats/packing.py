@@ -5,7 +5,7 @@ uint8 array copied in at an offset, each one machine store or one memcpy.
 numba lowers a byte loop (`out[at + b] = (value >> 8 * b) & 0xFF`) or a slice assignment of
 uint8 arrays to byte-by-byte code it cannot merge: ~6 ns a float64 field and ~0.5 ns a byte of a
 template, which made a compiled encoder slower than NumPy's strided copies. These two are what C
-would write (`memcpy(out + at, &value, 8)`), ~4x faster than NumPy on a 1 kHz IMU log's messages.
+would write (`memcpy(out + at, &value, 8)`): the CDR encoder with them is ~2x NumPy's speed.
 
 Neither checks bounds: the caller's kernel is given buffers sized for what it writes, and checks
 that in Python before the call. The stores are in the machine's byte order, so little endian

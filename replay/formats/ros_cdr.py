@@ -177,13 +177,6 @@ class Layout:
             template = _TEMPLATES[key] = _frozen(np.frombuffer(body, np.uint8), np.uint8)
         return template
 
-    @staticmethod
-    def _field(buf, start, stride, n, offset, count, dtype) -> np.ndarray:
-        return np.ndarray(
-            (n, count), dtype=dtype, buffer=buf, offset=start + offset,
-            strides=(stride, np.dtype(dtype).itemsize),
-        )  # fmt: skip
-
     def decode(
         self, rows: np.ndarray, fields: tuple[str, ...] | None = None
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -203,16 +196,6 @@ class Layout:
             v = np.ascontiguousarray(field(offset, count, "<f8"), dtype=np.float64)
             values[name] = _from_ros(v) if name == "quat" else v
         return sec * 1_000_000_000 + nsec, values
-
-    def _view(self, rows: np.ndarray, offset: int, count: int, dtype: str) -> np.ndarray:
-        # Strided view of one field in every row; unaligned float access is fine for NumPy.
-        return np.ndarray(
-            (rows.shape[0], count),
-            dtype=dtype,
-            buffer=rows,
-            offset=offset,
-            strides=(rows.strides[0], np.dtype(dtype).itemsize),
-        )
 
 
 def layout_of(typename: str, payload: bytes) -> Layout | None:
