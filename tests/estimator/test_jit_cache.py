@@ -9,30 +9,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.compiles import run_counting_compiles
+
 ESTIMATOR = Path(__file__).resolve().parents[2] / "estimator"
 
 
 def run(root: Path, env: dict) -> str:
     """x ⊗ y as the kernels compute it, and how many kernels the process compiled."""
-    code = (
-        "from numba.core import event\n"
-        "n = []\n"
-        "class L(event.Listener):\n"
-        "    def on_start(self, ev): n.append(1)\n"
-        "    def on_end(self, ev): pass\n"
-        "event.register('numba:compile', L())\n"
-        "from estimator import rotation as r\n"
-        "print(r.multiply([0, 1, 0, 0], [0, 0, 1, 0]), len(n))"
+    return run_counting_compiles(
+        root, env, "from estimator import rotation as r", "r.multiply([0, 1, 0, 0], [0, 0, 1, 0])"
     )
-    return subprocess.run(
-        [sys.executable, "-c", code],
-        cwd=root,
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-        timeout=300,
-    ).stdout.strip()
 
 
 @pytest.mark.parametrize("where", ["beside the sources", "NUMBA_CACHE_DIR"])

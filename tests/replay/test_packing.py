@@ -3,8 +3,6 @@ they write, what they refuse, and that a change to them is never hidden by numba
 
 import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +11,7 @@ from numba import errors, njit
 
 from replay.formats import ros_cdr
 from replay.formats.packing import copy_in, store_le
+from tests.compiles import run_counting_compiles
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -68,22 +67,12 @@ def test_encoding_into_a_read_only_buffer_is_refused_before_any_write():
 def _encoded(root: Path, env: dict) -> str:
     """A Vector3Stamped's bytes as the kernels encode it, and how many kernels were compiled."""
     code = (
-        "from numba.core import event\n"
-        "n = []\n"
-        "class L(event.Listener):\n"
-        "    def on_start(self, ev): n.append(1)\n"
-        "    def on_end(self, ev): pass\n"
-        "event.register('numba:compile', L())\n"
         "import numpy as np\n"
         "from replay.formats import ros_cdr\n"
         "layout = ros_cdr.Layout.build(ros_cdr.VECTOR3_STAMPED, {'frame_id': 'a'})\n"
-        "row = layout.encode(np.array([5]), {'vector': np.array([[1.0, 2.0, 3.0]])})[0]\n"
-        "print(row.tobytes().hex(), len(n))"
+        "row = layout.encode(np.array([5]), {'vector': np.array([[1.0, 2.0, 3.0]])})[0]"
     )
-    return subprocess.run(
-        [sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True,
-        check=True, timeout=300,
-    ).stdout.strip()  # fmt: skip
+    return run_counting_compiles(root, env, code, "row.tobytes().hex()")
 
 
 @pytest.mark.parametrize("where", ["beside the sources", "NUMBA_CACHE_DIR"])
